@@ -1,0 +1,34 @@
+# mpdem entry point. `make run` and `make test` do all the set-up on a fresh Debian 12:
+# install missing packages (idempotent apt), configure, build, then run or test.
+BUILD ?= build
+JOBS ?= $(shell nproc)
+CMAKE_ARGS ?=
+
+.PHONY: all deps configure build run test test-slow clean
+
+all: build
+
+deps:
+	@bash cmake/install-deps.sh
+
+configure: deps
+	@cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release $(CMAKE_ARGS) > $(BUILD).configure.log 2>&1 || \
+	  (cat $(BUILD).configure.log; exit 1)
+
+build: configure
+	@cmake --build $(BUILD) -j $(JOBS)
+
+# The default pipeline: PD sweep -> fit -> DEM die compaction -> comparison -> report.
+run: build
+	$(BUILD)/bin/mpdem run pipelines/mcc.json
+
+# The whole test suite except tests labelled "slow" (large physics runs).
+test: build
+	cd $(BUILD) && ctest --output-on-failure -LE slow -j $(JOBS)
+
+# Everything, including the slow physics tests (convergence tables, full-size runs).
+test-slow: build
+	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+
+clean:
+	rm -rf $(BUILD) $(BUILD).configure.log

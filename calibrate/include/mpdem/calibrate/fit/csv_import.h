@@ -1,0 +1,43 @@
+// Plate curves from a CSV file written by another code or an experiment (stage
+// import.plate_curves, issue 4).
+//
+// Format: a header line `case,step,plate,distance_m,force_N`, then one row per present plate
+// and step:
+//   case        loading-case name (any text without commas; surrounding quotes are removed)
+//   step        integer >= 0; steps need not be contiguous and rows may come in any order
+//   plate       0..11, the plate indices of DESIGN.md section 3.4
+//   distance_m  distance of the plate from the grain centre, R at first contact (u = R - d)
+//   force_N     force on the plate, positive in compression
+// Blank lines and lines starting with '#' are ignored (comments). A file may hold several
+// cases: the `case` parameter chooses one; it may be omitted only when the file holds one.
+// Within a case every step must list the same set of plates (the present plates).
+#pragma once
+
+#include <filesystem>
+#include <istream>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mpdem/calibrate/plate_curves.h"
+
+namespace mpdem::calibrate::fit {
+
+struct CsvImport {
+  PlateCurves curves;
+  std::vector<std::string> cases_in_file;  // in order of first appearance
+  std::vector<int> step_number;            // the file's step numbers, ascending
+  int rows = 0;                            // data rows of the chosen case
+};
+
+// Parses `in`; `source` names the input in messages ("path/file.csv"). Throws UserError
+// "source:LINE: why" for a bad row, and "source: why" for a problem of the whole file.
+CsvImport ParsePlateCurvesCsv(std::istream& in, const std::string& source,
+                              const std::optional<std::string>& case_name, double radius_m,
+                              double youngs_modulus_Pa, double poisson_ratio);
+
+CsvImport ImportPlateCurvesCsv(const std::filesystem::path& file,
+                               const std::optional<std::string>& case_name, double radius_m,
+                               double youngs_modulus_Pa, double poisson_ratio);
+
+}  // namespace mpdem::calibrate::fit

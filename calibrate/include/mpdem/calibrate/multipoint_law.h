@@ -1,0 +1,168 @@
+// The multipoint DEM contact law (Silling, Int. J. Fracture 244:149, 2023; the 2022 SES talk
+// in shared/seed). ONE implementation, a template on the scalar type, used both by the fit
+// (Ceres autodiff Jets) and by the DEM kernel (double). DESIGN.md section 4.
+//
+// For grain i of radius R and bulk modulus k with contacts j (grains or walls):
+//   eps_j   = u_j / R                      contact strain (u_j = R - r_ji/2, or R - d_a for a wall)
+//   xi_j    = max(0, eps_j)                compressive strain
+//   theta   = sum_j xi_j                   dilatation-like variable
+//   eta_j   = max(0, eps_j + beta*theta)   effective strain (bulging: eta > 0 possible at eps < 0)
+//   tau     = sum_j eta_j^(p+1)
+//   F_j     = A k R^2 tau^m eta_j^p                                   (variant "seed")
+//   F_j     = A k R^2 tau^m [eta_j^p + beta H(eps_j) sum_l eta_l^p]  (variant "variational")
+// The variational force is exactly dE_i/du_j of the grain energy
+//   E_i = A k R^3 tau^(m+1) / ((m+1)(p+1));
+// the seed force equals it when beta = 0.
+// F_j is the plate-equivalent force: what a rigid plate at the same overlap feels.
+// Hertz pair term: F^H = H (4/3) E/(1-nu^2) R^2 eps^(3/2) for eps > 0, the same expression for
+// grain-grain and grain-plate contact of identical spheres.
+#pragma once
+
+#include <cmath>
+#include <optional>
+#include <string>
+
+namespace mpdem::law {
+
+enum class Variant { kSeed, kVariational };
+
+inline std::string ToString(Variant v) { return v == Variant::kSeed ? "seed" : "variational"; }
+inline std::optional<Variant> VariantFromString(const std::string& s) {
+  if (s == "seed") return Variant::kSeed;
+  if (s == "variational") return Variant::kVariational;
+  return std::nullopt;
+}
+
+// Fitted constants. T is double or a Ceres Jet.
+template <typename T>
+struct Parameters {
+  T A;            // dimensionless amplitude
+  T p;            // distribution exponent (> 0)
+  T m;            // pressure exponent
+  T beta;         // bulging coefficient ("like a Poisson ratio")
+  T hertz_scale;  // H, multiplies the Hertz pair term (1 by default)
+};
+
+// Grain material and size (SI). Never differentiated.
+struct Grain {
+  double radius_m = 5e-4;
+  double bulk_modulus_Pa = 0.0;
+  double youngs_modulus_Pa = 0.0;
+  double poisson_ratio = 0.0;
+
+  static Grain FromElastic(double radius_m, double youngs_modulus_Pa, double poisson_ratio) {
+    return Grain{radius_m, youngs_modulus_Pa / (3.0 * (1.0 - 2.0 * poisson_ratio)),
+                 youngs_modulus_Pa, poisson_ratio};
+  }
+};
+
+// x^p for x >= 0, with 0^p = 0 (p > 0) and no NaN derivative at x = 0 for Jets.
+template <typename T, typename X>
+inline T PowPositive(const X& x, const T& p) {
+  using std::pow;
+  if (!(x > X(0))) return T(0);
+  return pow(T(x), p);
+}
+
+// Per-grain state of pass 1 of the DEM (and of one plate step in the fit).
+template <typename T>
+struct GrainState {
+  T theta;        // sum of compressive strains
+  T tau;          // sum of eta^(p+1)
+  T sum_eta_p;    // sum of eta^p (needed by the variational variant)
+  T pressure;     // A k R^2 tau^m, "like a hydrostatic pressure" (N)
+};
+
+template <typename T>
+inline T Theta(const T* strain, int n) {
+  T theta = T(0);
+  for (int j = 0; j < n; ++j)
+    if (strain[j] > T(0)) theta += strain[j];
+  return theta;
+}
+
+template <typename T>
+inline T Eta(const T& strain, const T& beta, const T& theta) {
+  const T eta = strain + beta * theta;
+  return eta > T(0) ? eta : T(0);
+}
+
+// Pass 1: theta, tau, sum eta^p and the pressure factor from the contact strains of a grain.
+// S is the strain type (double data with Jet parameters is allowed: S converts to T).
+template <typename T, typename S>
+inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& grain,
+                                       const S* strain, int n) {
+  using std::pow;
+  GrainState<T> state{T(0), T(0), T(0), T(0)};
+  for (int j = 0; j < n; ++j)
+    if (strain[j] > S(0)) state.theta += T(strain[j]);
+  for (int j = 0; j < n; ++j) {
+    const T eta = Eta(T(strain[j]), law.beta, state.theta);
+    if (eta > T(0)) {
+      const T eta_p = pow(eta, law.p);
+      state.sum_eta_p += eta_p;
+      state.tau += eta_p * eta;
+    }
+  }
+  const T kR2 = T(grain.bulk_modulus_Pa * grain.radius_m * grain.radius_m);
+  state.pressure = state.tau > T(0) ? law.A * kR2 * pow(state.tau, law.m) : T(0);
+  return state;
+}
+
+// Pass 2: the multipoint force on one contact of the grain (N, positive in compression),
+// without the Hertz term.
+template <typename T, typename S>
+inline T ContactForce(const Parameters<T>& law, Variant variant, const GrainState<T>& state,
+                      const S& strain) {
+  const T eta = Eta(T(strain), law.beta, state.theta);
+  T shape = PowPositive(eta, law.p);
+  if (variant == Variant::kVariational && strain > S(0)) shape += law.beta * state.sum_eta_p;
+  return state.pressure * shape;
+}
+
+// Hertz pair term (N) at contact strain eps; zero for eps <= 0.
+template <typename T, typename S>
+inline T HertzForce(const T& hertz_scale, const Grain& grain, const S& strain) {
+  using std::sqrt;
+  if (!(strain > S(0))) return T(0);
+  const double e_star = grain.youngs_modulus_Pa / (1.0 - grain.poisson_ratio * grain.poisson_ratio);
+  const T eps = T(strain);
+  return hertz_scale * T(4.0 / 3.0 * e_star * grain.radius_m * grain.radius_m) * eps * sqrt(eps);
+}
+
+// Energy of the Hertz term for one contact (J): integral of F^H du = (8/15) H E* R^3 eps^(5/2).
+template <typename T, typename S>
+inline T HertzEnergy(const T& hertz_scale, const Grain& grain, const S& strain) {
+  using std::sqrt;
+  if (!(strain > S(0))) return T(0);
+  const double e_star = grain.youngs_modulus_Pa / (1.0 - grain.poisson_ratio * grain.poisson_ratio);
+  const T eps = T(strain);
+  const double R = grain.radius_m;
+  return hertz_scale * T(8.0 / 15.0 * e_star * R * R * R) * eps * eps * sqrt(eps);
+}
+
+// Multipoint grain energy E_i = A k R^3 tau^(m+1) / ((m+1)(p+1)) (J), without Hertz.
+template <typename T, typename S>
+inline T GrainEnergy(const Parameters<T>& law, const Grain& grain, const S* strain, int n) {
+  using std::pow;
+  const GrainState<T> state = ComputeGrainState(law, grain, strain, n);
+  if (!(state.tau > T(0))) return T(0);
+  const double R = grain.radius_m;
+  return law.A * T(grain.bulk_modulus_Pa * R * R * R) * pow(state.tau, law.m + T(1)) /
+         ((law.m + T(1)) * (law.p + T(1)));
+}
+
+// Convenience for a grain between plates (the calibration): plate-equivalent force at every
+// contact (multipoint + optional Hertz). force[j] receives F_j.
+template <typename T, typename S>
+inline GrainState<T> PlateForces(const Parameters<T>& law, Variant variant, const Grain& grain,
+                                 bool with_hertz, const S* strain, int n, T* force) {
+  const GrainState<T> state = ComputeGrainState(law, grain, strain, n);
+  for (int j = 0; j < n; ++j) {
+    force[j] = ContactForce(law, variant, state, strain[j]);
+    if (with_hertz) force[j] += HertzForce(law.hertz_scale, grain, strain[j]);
+  }
+  return state;
+}
+
+}  // namespace mpdem::law

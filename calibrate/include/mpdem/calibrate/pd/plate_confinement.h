@@ -1,0 +1,71 @@
+// Quasi-static squeeze of one PD grain between up to 12 rigid frictionless plates
+// (DESIGN.md sections 3.4-3.6).
+//
+// Contact is a stiff one-sided penalty on the gap to the plane n_a . y = d_a - r_c (a kinematic
+// constraint was tried first: projecting nodes back each iteration made the relaxation chatter
+// and never converge). The predictor still puts penetrating nodes back on the plates. Each load step is
+// solved by adaptive dynamic relaxation (Kilic & Madenci, Theor. Appl. Fract. Mech. 53:194,
+// 2010) from a predictor; the grain's rigid translation and rotation are removed from every
+// iteration's acceleration, weighted by the relaxation masses (DESIGN 3.4):
+//   a = G f - G Q (Q^T G Q)^-1 Q^T G f,  G = diag(1/(Lambda_i V_i)), Q the six rigid modes.
+#pragma once
+
+#include <array>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mpdem/calibrate/pd/lps.h"
+#include "mpdem/calibrate/plates.h"
+
+namespace mpdem::calibrate::pd {
+
+struct PlateRunOptions {
+  LoadingCase loading;
+  double max_strain = 0.3;           // plate travel / R for rate 1 at the last step
+  int steps = 40;
+  double tolerance = 1e-4;           // |residual force| / plate-force scale
+  int max_iterations = 20000;        // per load step
+  double contact_radius_factor = 0.5;  // r_c = factor * h
+  // Plate penalty k_w = factor * c_S h^3 / delta (c_S = 270 k/(pi delta^4)); DESIGN 3.4: the
+  // classical factor 1 is far too soft, >= 100 was needed. Tests check that 10x stiffer
+  // changes the plate forces by < 2%.
+  double contact_stiffness_factor = 1000.0;
+  double mass_safety = 1.0;          // Lambda = safety * Gershgorin bound / 4
+  bool remove_rigid_modes = true;
+  double collapse_bond_ratio = 0.1;  // a bond shorter than this (projected) marks collapse
+  int threads = 1;
+
+  std::optional<std::string> Validate() const;
+};
+
+struct PlateRunResult {
+  int steps = 0;                         // rows recorded (<= options.steps)
+  std::array<double, kPlates> initial_distance_m{};  // d_a(0): first contact
+  // Per step, row-major [steps x 12]; distance is R - (d_a(0) - d_a) (R at first contact).
+  std::vector<double> plate_distance_m, plate_force_N;
+  std::vector<double> strain_energy_J, plastic_dissipation_J, contact_energy_J, external_work_J;
+  std::vector<double> residual, damage_fraction, rotation_deg, min_bond_ratio, strain;
+  std::vector<std::int64_t> iterations;
+  std::vector<bool> converged, valid;
+  int unconverged_steps = 0;
+  std::optional<double> collapsed_at_strain;  // strain of the last valid step before collapse
+  double energy_balance_error = 0.0;          // (W_ext - U - D - U_c)/W_ext at the last valid step
+  double max_rotation_deg = 0.0;
+  double max_force_N = 0.0;
+  double max_penetration_m = 0.0;             // largest n_a . y - (d_a - r_c) after a step
+  // Final nodes.
+  std::vector<double> position_m, displacement_m, damage, dilatation;
+};
+
+using LogSink = std::function<void(const std::string& level, const std::string& message)>;
+
+PlateRunResult RunPlateConfinement(const Grain& grain, const LpsMaterial& material,
+                                   const PlateRunOptions& options, const LogSink& log = {});
+
+// Net rigid rotation (degrees) of the deformed node set y relative to the reference, from the
+// polar decomposition of sum_i V_i (y_i - ybar)(x_i - xbar)^T.
+double NetRotationDeg(const Grain& grain, const std::vector<double>& y);
+
+}  // namespace mpdem::calibrate::pd

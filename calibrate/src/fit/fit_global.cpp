@@ -1,0 +1,85 @@
+// Bounded global search with NLopt (DIRECT-L or CRS2) over the free parameters, on the same
+// cost as the local solve. Amplitudes (A, hertz_scale) are searched in log space when their
+// lower bound is positive: their bounds span decades, and DIRECT divides boxes evenly.
+#include <nlopt.hpp>
+
+#include <cmath>
+#include <limits>
+
+#include "fit_problem.h"
+
+namespace mpdem::calibrate::fit::detail {
+
+namespace {
+
+bool LogScaled(const FitOptions& o, int i) { return (i == 0 || i == 4) && o.lower[i] > 0.0; }
+
+struct Objective {
+  const Problem* problem;
+  std::vector<int> free;
+  ParameterVector base;
+  ParameterVector best;
+  double best_cost = std::numeric_limits<double>::infinity();
+  int evaluations = 0;
+
+  ParameterVector ToParameters(const std::vector<double>& z) const {
+    ParameterVector x = base;
+    for (std::size_t k = 0; k < free.size(); ++k)
+      x[free[k]] = LogScaled(problem->options, free[k]) ? std::exp(z[k]) : z[k];
+    return x;
+  }
+};
+
+double Evaluate(unsigned n, const double* z, double* /*grad*/, void* data) {
+  auto* obj = static_cast<Objective*>(data);
+  const ParameterVector x = obj->ToParameters(std::vector<double>(z, z + n));
+  const double cost = Cost(*obj->problem, x);
+  ++obj->evaluations;
+  if (cost < obj->best_cost) obj->best_cost = cost, obj->best = x;
+  // NLopt cannot handle inf; a large finite value keeps DIRECT's box ranking working.
+  return std::isfinite(cost) ? cost : std::numeric_limits<double>::max() / 16;
+}
+
+}  // namespace
+
+GlobalResult GlobalSearchStart(const Problem& problem, const ParameterVector& start) {
+  const FitOptions& o = problem.options;
+  Objective obj{&problem, {}, start, start};
+  obj.best_cost = Cost(problem, start);
+  for (int i = 0; i < kNumParameters; ++i)
+    if (o.free[i]) obj.free.push_back(i);
+  GlobalResult result;
+  if (o.global == GlobalSearch::kNone || obj.free.empty()) {
+    result.best = start;
+    result.cost = obj.best_cost;
+    return result;
+  }
+  const unsigned n = static_cast<unsigned>(obj.free.size());
+  nlopt::opt opt(o.global == GlobalSearch::kDirectL ? nlopt::GN_DIRECT_L : nlopt::GN_CRS2_LM, n);
+  std::vector<double> lo(n), hi(n), z(n);
+  for (unsigned k = 0; k < n; ++k) {
+    const int i = obj.free[k];
+    const bool log_scaled = LogScaled(o, i);
+    lo[k] = log_scaled ? std::log(o.lower[i]) : o.lower[i];
+    hi[k] = log_scaled ? std::log(o.upper[i]) : o.upper[i];
+    z[k] = log_scaled ? std::log(start[i]) : start[i];
+  }
+  opt.set_lower_bounds(lo);
+  opt.set_upper_bounds(hi);
+  opt.set_min_objective(Evaluate, &obj);
+  opt.set_maxeval(o.global_evals);
+  // CRS2 draws random points from NLopt's own generator: seed it for reproducible results.
+  if (o.global == GlobalSearch::kCrs2) nlopt::srand(static_cast<unsigned long>(o.seed));
+  double f = 0.0;
+  try {
+    opt.optimize(z, f);
+  } catch (const std::exception&) {
+    // nlopt::roundoff_limited and friends: the best point seen so far is still a start.
+  }
+  result.best = obj.best;
+  result.cost = obj.best_cost;
+  result.evaluations = obj.evaluations;
+  return result;
+}
+
+}  // namespace mpdem::calibrate::fit::detail

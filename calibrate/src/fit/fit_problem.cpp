@@ -1,0 +1,391 @@
+// Fit options, and the observations of the fit built from plate curves.
+#include "fit_problem.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include "mpdem/engine/error.h"
+
+namespace mpdem::calibrate::fit {
+
+using engine::Json;
+
+std::optional<int> ParameterIndex(const std::string& name) {
+  for (int i = 0; i < kNumParameters; ++i)
+    if (name == kParameterNames[i]) return i;
+  return std::nullopt;
+}
+
+std::string ToString(Loss v) {
+  switch (v) {
+    case Loss::kNone: return "none";
+    case Loss::kHuber: return "huber";
+    case Loss::kSoftL1: return "soft_l1";
+    case Loss::kCauchy: return "cauchy";
+  }
+  return "none";
+}
+std::string ToString(GlobalSearch v) {
+  switch (v) {
+    case GlobalSearch::kNone: return "none";
+    case GlobalSearch::kDirectL: return "direct_l";
+    case GlobalSearch::kCrs2: return "crs2";
+  }
+  return "none";
+}
+std::string ToString(Weighting v) { return v == Weighting::kRelative ? "relative" : "absolute"; }
+std::string ToString(PlateGroups v) { return v == PlateGroups::kAverage ? "average" : "count"; }
+std::optional<PlateGroups> PlateGroupsFromString(const std::string& s) {
+  for (PlateGroups v : {PlateGroups::kAverage, PlateGroups::kCount})
+    if (ToString(v) == s) return v;
+  return std::nullopt;
+}
+
+std::optional<Loss> LossFromString(const std::string& s) {
+  for (Loss v : {Loss::kNone, Loss::kHuber, Loss::kSoftL1, Loss::kCauchy})
+    if (ToString(v) == s) return v;
+  return std::nullopt;
+}
+std::optional<GlobalSearch> GlobalSearchFromString(const std::string& s) {
+  for (GlobalSearch v : {GlobalSearch::kNone, GlobalSearch::kDirectL, GlobalSearch::kCrs2})
+    if (ToString(v) == s) return v;
+  return std::nullopt;
+}
+std::optional<Weighting> WeightingFromString(const std::string& s) {
+  for (Weighting v : {Weighting::kRelative, Weighting::kAbsolute})
+    if (ToString(v) == s) return v;
+  return std::nullopt;
+}
+
+namespace {
+
+std::string Names() {
+  std::string s;
+  for (const char* n : kParameterNames) s += std::string(s.empty() ? "" : ", ") + n;
+  return s;
+}
+
+std::string Fmt(double v) {
+  std::ostringstream o;
+  o.precision(6);
+  o << v;
+  return o.str();
+}
+
+double Number(const Json& v, const std::string& path) {
+  if (!v.is_number()) throw UserError(path + ": expected a number, got " + v.dump());
+  return v.get<double>();
+}
+
+int Parameter(const std::string& name, const std::string& path) {
+  const auto i = ParameterIndex(name);
+  if (!i) throw UserError(path + ": unknown parameter '" + name + "' (expected one of " + Names() + ")");
+  return *i;
+}
+
+}  // namespace
+
+FitOptions FitOptions::FromParams(const Json& params) {
+  FitOptions o;
+  auto has = [&](const char* k) { return params.contains(k) && !params.at(k).is_null(); };
+  if (has("law")) {
+    const auto v = law::VariantFromString(params.at("law").get<std::string>());
+    if (!v) throw UserError("law: expected \"seed\" or \"variational\", got " + params.at("law").dump());
+    o.variant = *v;
+  }
+  if (has("free")) {
+    const Json& f = params.at("free");
+    if (!f.is_array()) throw UserError("free: expected an array of parameter names");
+    o.free.fill(false);
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      const std::string path = "free[" + std::to_string(i) + "]";
+      if (!f[i].is_string()) throw UserError(path + ": expected a parameter name, got " + f[i].dump());
+      const int p = Parameter(f[i].get<std::string>(), path);
+      if (o.free[p]) throw UserError(path + ": '" + f[i].get<std::string>() + "' is listed twice");
+      o.free[p] = true;
+    }
+  }
+  if (has("initial")) {
+    const Json& v = params.at("initial");
+    if (!v.is_object()) throw UserError("initial: expected an object {NAME: value}");
+    for (const auto& [name, value] : v.items())
+      o.initial[Parameter(name, "initial." + name)] = Number(value, "initial." + name);
+  }
+  if (has("bounds")) {
+    const Json& v = params.at("bounds");
+    if (!v.is_object()) throw UserError("bounds: expected an object {NAME: [lower, upper]}");
+    for (const auto& [name, value] : v.items()) {
+      const std::string path = "bounds." + name;
+      const int p = Parameter(name, path);
+      if (!value.is_array() || value.size() != 2)
+        throw UserError(path + ": expected [lower, upper], got " + value.dump());
+      o.lower[p] = Number(value[0], path + "[0]");
+      o.upper[p] = Number(value[1], path + "[1]");
+    }
+  }
+  if (has("strain_window")) {
+    const Json& v = params.at("strain_window");
+    if (!v.is_array() || v.size() != 2)
+      throw UserError("strain_window: expected [min, max], got " + v.dump());
+    o.strain_min = Number(v[0], "strain_window[0]");
+    o.strain_max = Number(v[1], "strain_window[1]");
+  }
+  if (has("case_weights")) {
+    const Json& v = params.at("case_weights");
+    if (!v.is_object()) throw UserError("case_weights: expected an object {CASE: weight}");
+    for (const auto& [name, value] : v.items())
+      o.case_weights.emplace_back(name, Number(value, "case_weights." + name));
+  }
+  if (has("loss")) {
+    const auto v = LossFromString(params.at("loss").get<std::string>());
+    if (!v) throw UserError("loss: expected none, huber, soft_l1 or cauchy, got " + params.at("loss").dump());
+    o.loss = *v;
+  }
+  if (has("loss_scale_N")) o.loss_scale_N = Number(params.at("loss_scale_N"), "loss_scale_N");
+  if (has("global")) {
+    const auto v = GlobalSearchFromString(params.at("global").get<std::string>());
+    if (!v) throw UserError("global: expected direct_l, crs2 or none, got " + params.at("global").dump());
+    o.global = *v;
+  }
+  if (has("global_evals")) o.global_evals = params.at("global_evals").get<int>();
+  if (has("hertz")) o.hertz = params.at("hertz").get<bool>();
+  if (has("weighting")) {
+    const auto v = WeightingFromString(params.at("weighting").get<std::string>());
+    if (!v) throw UserError("weighting: expected relative or absolute, got " + params.at("weighting").dump());
+    o.weighting = *v;
+  }
+  if (has("plate_groups")) {
+    const auto v = PlateGroupsFromString(params.at("plate_groups").get<std::string>());
+    if (!v) throw UserError("plate_groups: expected average or count, got " + params.at("plate_groups").dump());
+    o.plate_groups = *v;
+  }
+  if (has("relative_floor")) o.relative_floor = Number(params.at("relative_floor"), "relative_floor");
+  if (has("max_iterations")) o.max_iterations = params.at("max_iterations").get<int>();
+  if (has("seed")) o.seed = params.at("seed").get<std::uint64_t>();
+  return o;
+}
+
+std::optional<std::string> FitOptions::Validate() const {
+  for (int i = 0; i < kNumParameters; ++i) {
+    const std::string name = kParameterNames[i];
+    if (!std::isfinite(lower[i]) || !std::isfinite(upper[i]) || !(lower[i] < upper[i]))
+      return "bounds." + name + ": need finite lower < upper, got [" + Fmt(lower[i]) + ", " +
+             Fmt(upper[i]) + "]";
+    if (!std::isfinite(initial[i]) || initial[i] < lower[i] || initial[i] > upper[i])
+      return "initial." + name + ": " + Fmt(initial[i]) + " is outside bounds [" + Fmt(lower[i]) +
+             ", " + Fmt(upper[i]) + "]";
+  }
+  // eta^p with p <= 0 is singular at first contact; tau^(m+1)/(m+1) needs m > -1; negative
+  // amplitudes would make the grain pull on its plates.
+  if (!(lower[1] > 0.0)) return "bounds.p: lower bound " + Fmt(lower[1]) + " must be > 0 (eta^p is singular at eta = 0 for p <= 0)";
+  if (!(lower[2] > -1.0)) return "bounds.m: lower bound " + Fmt(lower[2]) + " must be > -1 (grain energy tau^(m+1)/(m+1))";
+  if (lower[0] < 0.0) return "bounds.A: lower bound " + Fmt(lower[0]) + " must be >= 0";
+  if (lower[4] < 0.0) return "bounds.hertz_scale: lower bound " + Fmt(lower[4]) + " must be >= 0";
+  if (free[4] && !hertz) return "free: hertz_scale is free but hertz is false";
+  if (!(strain_min < strain_max) || !std::isfinite(strain_min) || !std::isfinite(strain_max))
+    return "strain_window: need min < max, got [" + Fmt(strain_min) + ", " + Fmt(strain_max) + "]";
+  std::set<std::string> seen;
+  for (const auto& [name, w] : case_weights) {
+    if (!std::isfinite(w) || w < 0.0) return "case_weights." + name + ": weight " + Fmt(w) + " must be >= 0";
+    if (!seen.insert(name).second) return "case_weights." + name + ": listed twice";
+  }
+  if (!(loss_scale_N > 0.0) || !std::isfinite(loss_scale_N))
+    return "loss_scale_N: " + Fmt(loss_scale_N) + " must be > 0";
+  if (global_evals < 1) return "global_evals: " + std::to_string(global_evals) + " must be >= 1";
+  if (!(relative_floor > 0.0) || relative_floor > 1.0)
+    return "relative_floor: " + Fmt(relative_floor) + " must be in (0, 1]";
+  if (max_iterations < 1) return "max_iterations: " + std::to_string(max_iterations) + " must be >= 1";
+  return std::nullopt;
+}
+
+namespace detail {
+
+double Rho(Loss loss, double s, double a) {
+  const double a2 = a * a;
+  switch (loss) {
+    case Loss::kNone: return s;
+    case Loss::kHuber: return s <= a2 ? s : 2.0 * a * std::sqrt(s) - a2;
+    case Loss::kSoftL1: return 2.0 * a2 * (std::sqrt(1.0 + s / a2) - 1.0);
+    case Loss::kCauchy: return a2 * std::log1p(s / a2);
+  }
+  return s;
+}
+
+Problem BuildProblem(const std::vector<PlateCurves>& curves, const FitOptions& options,
+                     std::vector<std::string>& warnings) {
+  Problem problem;
+  problem.options = options;
+  if (curves.empty()) throw UserError("curves: the fit needs at least one plate-curve input");
+  std::set<std::string> names;
+  for (const PlateCurves& in : curves) {
+    CaseData c;
+    c.name = in.case_name.empty() ? "case" : in.case_name;
+    std::replace(c.name.begin(), c.name.end(), '/', '_');  // dataset path component
+    if (names.count(c.name)) {
+      int k = 2;
+      while (names.count(c.name + "#" + std::to_string(k))) ++k;
+      warnings.push_back("two inputs are named case '" + c.name + "': the second is '" + c.name +
+                         "#" + std::to_string(k) + "'");
+      c.name += "#" + std::to_string(k);
+    }
+    names.insert(c.name);
+    if (!(in.radius_m > 0.0) || !(in.youngs_modulus_Pa > 0.0))
+      throw TaskError("case " + c.name + ": radius_m and youngs_modulus_Pa must be > 0");
+    c.grain = law::Grain::FromElastic(in.radius_m, in.youngs_modulus_Pa, in.poisson_ratio);
+    if (problem.cases.size() > 0) {
+      const law::Grain& g0 = problem.cases.front().grain;
+      if (std::abs(g0.radius_m - c.grain.radius_m) > 1e-12 * g0.radius_m ||
+          std::abs(g0.youngs_modulus_Pa - c.grain.youngs_modulus_Pa) > 1e-9 * g0.youngs_modulus_Pa ||
+          std::abs(g0.poisson_ratio - c.grain.poisson_ratio) > 1e-12)
+        warnings.push_back("case " + c.name + " has another grain (radius, E or nu) than case " +
+                           problem.cases.front().name + ": one law is fitted to both in units of k R^2");
+    }
+    for (int a = 0; a < kPlates; ++a)
+      if (in.present[a]) c.contacts.push_back(a);
+    if (c.contacts.empty()) throw TaskError("case " + c.name + ": no plate is present");
+    std::vector<int> valid;
+    for (int s = 0; s < in.steps(); ++s)
+      if (in.step_valid[s]) valid.push_back(s);
+    // Plates whose distances coincide at every valid step form a group (tolerance 1e-6 R,
+    // for curves imported through text).
+    const double tol = 1e-6 * in.radius_m;
+    std::vector<int> group_of(c.contacts.size(), -1);
+    for (std::size_t i = 0; i < c.contacts.size(); ++i) {
+      if (group_of[i] >= 0) continue;
+      group_of[i] = static_cast<int>(c.groups.size());
+      c.groups.push_back({static_cast<int>(i)});
+      for (std::size_t j = i + 1; j < c.contacts.size(); ++j) {
+        if (group_of[j] >= 0) continue;
+        bool same = true;
+        for (int s : valid)
+          if (std::abs(in.distance(s, c.contacts[i]) - in.distance(s, c.contacts[j])) > tol) {
+            same = false;
+            break;
+          }
+        if (same) {
+          group_of[j] = group_of[i];
+          c.groups.back().push_back(static_cast<int>(j));
+        }
+      }
+    }
+    const int n = static_cast<int>(c.contacts.size());
+    const int g = c.num_groups();
+    for (int s : valid) {
+      double loading = -std::numeric_limits<double>::infinity();
+      bool finite = true;
+      for (int a : c.contacts) {
+        finite = finite && std::isfinite(in.strain(s, a)) && std::isfinite(in.force(s, a));
+        loading = std::max(loading, in.strain(s, a));
+      }
+      if (!finite) throw TaskError("case " + c.name + ": step " + std::to_string(s) + " is valid but has a non-finite distance or force");
+      c.step.push_back(s);
+      c.loading_strain.push_back(loading);
+      c.used.push_back(loading >= options.strain_min && loading <= options.strain_max);
+      for (int k = 0; k < n; ++k) c.contact_strain.push_back(in.strain(s, c.contacts[k]));
+      for (int q = 0; q < g; ++q) {
+        double eps = 0.0, force = 0.0;
+        for (int k : c.groups[q]) {
+          eps += in.strain(s, c.contacts[k]);
+          force += in.force(s, c.contacts[k]);
+        }
+        c.group_strain.push_back(eps / c.groups[q].size());
+        c.group_force_N.push_back(force / c.groups[q].size());
+      }
+    }
+    problem.cases.push_back(std::move(c));
+  }
+
+  for (const auto& [name, w] : options.case_weights) {
+    auto it = std::find_if(problem.cases.begin(), problem.cases.end(),
+                           [&](const CaseData& c) { return c.name == name; });
+    if (it == problem.cases.end()) {
+      std::string all;
+      for (const CaseData& c : problem.cases) all += (all.empty() ? "" : ", ") + c.name;
+      throw UserError("case_weights." + name + ": no input case of that name (cases: " + all + ")");
+    }
+    it->weight = w;
+  }
+
+  for (int ci = 0; ci < static_cast<int>(problem.cases.size()); ++ci) {
+    CaseData& c = problem.cases[ci];
+    double max_force = 0.0;
+    for (int r = 0; r < c.rows(); ++r)
+      if (c.used[r])
+        for (int q = 0; q < c.num_groups(); ++q)
+          max_force = std::max(max_force, std::abs(c.group_force_N[r * c.num_groups() + q]));
+    const double floor_N = max_force > 0.0 ? options.relative_floor * max_force : 1.0;
+    c.scale.assign(c.group_force_N.size(), 1.0);
+    for (std::size_t i = 0; i < c.scale.size(); ++i)
+      if (options.weighting == Weighting::kRelative)
+        c.scale[i] = std::max(std::abs(c.group_force_N[i]), floor_N);
+    if (!(c.weight > 0.0)) continue;
+    int used_rows = 0;
+    for (int r = 0; r < c.rows(); ++r) {
+      if (!c.used[r]) continue;
+      ++used_rows;
+      for (int q = 0; q < c.num_groups(); ++q) {
+        Observation o;
+        o.case_index = ci;
+        o.row = r;
+        o.group = q;
+        o.data_N = c.group_force_N[r * c.num_groups() + q];
+        o.scale = c.scale[r * c.num_groups() + q];
+        o.sqrt_weight = std::sqrt(c.weight * (options.plate_groups == PlateGroups::kCount
+                                                   ? static_cast<double>(c.groups[q].size())
+                                                   : 1.0));
+        o.loss_scale = o.sqrt_weight * options.loss_scale_N / o.scale;
+        problem.observations.push_back(o);
+      }
+    }
+    if (used_rows == 0)
+      warnings.push_back("case " + c.name + ": no valid step has its loading strain in strain_window [" +
+                         Fmt(options.strain_min) + ", " + Fmt(options.strain_max) + "]");
+  }
+  int free_count = 0;
+  for (bool f : options.free) free_count += f ? 1 : 0;
+  if (static_cast<int>(problem.observations.size()) <= free_count)
+    throw UserError("curves: " + std::to_string(problem.observations.size()) +
+                    " observations in strain_window for " + std::to_string(free_count) +
+                    " free parameters; the fit needs more observations than free parameters");
+  return problem;
+}
+
+std::vector<double> CaseModelForces(const Problem& problem, int case_index, const ParameterVector& x) {
+  const CaseData& c = problem.cases[case_index];
+  const auto law = LawParameters(x.data());
+  std::vector<double> out(c.group_force_N.size());
+  for (int r = 0; r < c.rows(); ++r) {
+    const auto state = RowState(law, c, r);
+    for (int q = 0; q < c.num_groups(); ++q)
+      out[r * c.num_groups() + q] =
+          GroupForce(law, problem.options.variant, problem.options.hertz, c, state, r, q);
+  }
+  return out;
+}
+
+double Cost(const Problem& problem, const ParameterVector& x) {
+  const auto law = LawParameters(x.data());
+  const Loss loss = problem.options.loss;
+  double sum = 0.0;
+  int last_case = -1, last_row = -1;
+  law::GrainState<double> state{};
+  for (const Observation& o : problem.observations) {
+    const CaseData& c = problem.cases[o.case_index];
+    if (o.case_index != last_case || o.row != last_row) {  // groups of a row share the state
+      state = RowState(law, c, o.row);
+      last_case = o.case_index;
+      last_row = o.row;
+    }
+    const double f = GroupForce(law, problem.options.variant, problem.options.hertz, c, state, o.row, o.group);
+    const double r = o.sqrt_weight * (f - o.data_N) / o.scale;
+    sum += Rho(loss, r * r, o.loss_scale);
+  }
+  const double cost = 0.5 * sum;
+  return std::isfinite(cost) ? cost : std::numeric_limits<double>::infinity();
+}
+
+}  // namespace detail
+}  // namespace mpdem::calibrate::fit

@@ -1,0 +1,115 @@
+// Internal to the fit: the observations built from the plate curves, the model evaluated on
+// them (a template, so Ceres Jets and doubles share it) and the three stages of the
+// procedure (fit_start.cpp, fit_global.cpp, fit_solve.cpp).
+#pragma once
+
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mpdem/calibrate/fit/multipoint_fit.h"
+#include "mpdem/calibrate/multipoint_law.h"
+
+namespace mpdem::calibrate::fit::detail {
+
+using ParameterVector = std::array<double, kNumParameters>;
+
+struct CaseData {
+  std::string name;
+  law::Grain grain;
+  std::vector<int> contacts;             // present plate indices, the grain's contacts
+  std::vector<std::vector<int>> groups;  // positions in `contacts` of each plate group
+  std::vector<int> step;                 // valid steps of the artifact
+  std::vector<char> used;                // step in the strain window
+  std::vector<double> loading_strain;    // [rows]
+  std::vector<double> contact_strain;    // [rows x contacts]
+  std::vector<double> group_strain;      // [rows x groups]
+  std::vector<double> group_force_N;     // [rows x groups] mean of the group's plate forces
+  std::vector<double> scale;             // [rows x groups] residual scale s
+  double weight = 1.0;
+
+  int rows() const { return static_cast<int>(step.size()); }
+  int num_groups() const { return static_cast<int>(groups.size()); }
+  const double* strains(int row) const { return contact_strain.data() + row * contacts.size(); }
+};
+
+struct Observation {
+  int case_index = 0;
+  int row = 0;
+  int group = 0;
+  double data_N = 0.0;
+  double scale = 1.0;        // s
+  double sqrt_weight = 1.0;  // sqrt(w_case)
+  double loss_scale = 1.0;   // Ceres loss parameter a for this residual
+};
+
+struct Problem {
+  FitOptions options;
+  std::vector<CaseData> cases;
+  std::vector<Observation> observations;  // in-window observations, case-major
+};
+
+// Groups plates, selects steps, sets scales. Throws UserError/TaskError as FitMultipointLaw.
+Problem BuildProblem(const std::vector<PlateCurves>& curves, const FitOptions& options,
+                     std::vector<std::string>& warnings);
+
+template <typename T>
+law::Parameters<T> LawParameters(const T* x) {
+  return law::Parameters<T>{x[0], x[1], x[2], x[3], x[4]};
+}
+
+// Model force of one plate group at one row (mean over its plates, N).
+template <typename T>
+T GroupForce(const law::Parameters<T>& law, law::Variant variant, bool hertz, const CaseData& c,
+             const law::GrainState<T>& state, int row, int group) {
+  const double* strain = c.strains(row);
+  T sum = T(0);
+  for (int k : c.groups[group]) {
+    sum += law::ContactForce(law, variant, state, strain[k]);
+    if (hertz) sum += law::HertzForce(law.hertz_scale, c.grain, strain[k]);
+  }
+  return sum / T(static_cast<double>(c.groups[group].size()));
+}
+
+template <typename T>
+law::GrainState<T> RowState(const law::Parameters<T>& law, const CaseData& c, int row) {
+  return law::ComputeGrainState(law, c.grain, c.strains(row), static_cast<int>(c.contacts.size()));
+}
+
+// rho(s) of the robust losses, as Ceres defines them (s = r^2, a = scale).
+double Rho(Loss loss, double s, double a);
+
+// Model forces [rows x groups] of one case at every valid row.
+std::vector<double> CaseModelForces(const Problem& problem, int case_index,
+                                    const ParameterVector& x);
+
+// 1/2 sum rho(r^2) over the observations: the cost Ceres minimises. Non-finite -> +inf.
+double Cost(const Problem& problem, const ParameterVector& x);
+
+// Closed-form start from log-log slopes (fit_start.cpp). Only free parameters change.
+ParameterVector ClosedFormStart(const Problem& problem, std::string& note);
+
+struct GlobalResult {
+  ParameterVector best{};
+  double cost = 0.0;
+  int evaluations = 0;
+};
+GlobalResult GlobalSearchStart(const Problem& problem, const ParameterVector& start);
+
+struct LocalResult {
+  ParameterVector value{};
+  double cost = 0.0;
+  std::string termination;
+  std::string message;
+  bool usable = true;  // Ceres returned a usable solution
+  int iterations = 0;
+  std::vector<double> jacobian;    // [residuals x free] at the solution (tangent space)
+  std::vector<double> covariance;  // [free x free], unscaled (J^T J)^-1 or pseudo-inverse
+  bool covariance_ok = false;
+};
+// Levenberg-Marquardt from `start` with the problem's loss, or with `loss` when given.
+LocalResult SolveLocal(const Problem& problem, const ParameterVector& start,
+                       std::optional<Loss> loss = std::nullopt);
+
+}  // namespace mpdem::calibrate::fit::detail

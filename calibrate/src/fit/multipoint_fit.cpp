@@ -1,0 +1,414 @@
+// FitMultipointLaw: the procedure of DESIGN.md section 5 and its report (statistics,
+// identifiability, summary JSON, artifact).
+#include "mpdem/calibrate/fit/multipoint_fit.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <iomanip>
+#include <limits>
+#include <sstream>
+
+#include "fit_problem.h"
+#include "mpdem/engine/error.h"
+
+namespace mpdem::calibrate::fit {
+
+using engine::Json;
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+// Singular values of the column-normalised Jacobian below this fraction of the largest are a
+// null direction: the data cannot move the model along it (exactly degenerate combinations
+// come out at ~1e-12 and below). Between this and 1e-5 the fit is identifiable but poorly.
+constexpr double kRankTolerance = 1e-8;
+constexpr double kPoorConditioning = 1e5;
+
+std::string Fmt(double v, int precision = 4) {
+  std::ostringstream o;
+  o << std::setprecision(precision) << v;
+  return o.str();
+}
+
+Json NumberOrNull(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
+
+// Regularised incomplete beta I_x(a, b) by its continued fraction (modified Lentz; Numerical
+// Recipes 3rd ed., section 6.4).
+double BetaContinuedFraction(double a, double b, double x) {
+  const double tiny = 1e-300;
+  double c = 1.0, d = 1.0 - (a + b) * x / (a + 1.0);
+  if (std::abs(d) < tiny) d = tiny;
+  d = 1.0 / d;
+  double h = d;
+  for (int m = 1; m <= 300; ++m) {
+    const int m2 = 2 * m;
+    double aa = m * (b - m) * x / ((a - 1.0 + m2) * (a + m2));
+    d = 1.0 + aa * d;
+    if (std::abs(d) < tiny) d = tiny;
+    c = 1.0 + aa / c;
+    if (std::abs(c) < tiny) c = tiny;
+    d = 1.0 / d;
+    h *= d * c;
+    aa = -(a + m) * (a + b + m) * x / ((a + m2) * (a + 1.0 + m2));
+    d = 1.0 + aa * d;
+    if (std::abs(d) < tiny) d = tiny;
+    c = 1.0 + aa / c;
+    if (std::abs(c) < tiny) c = tiny;
+    d = 1.0 / d;
+    const double del = d * c;
+    h *= del;
+    if (std::abs(del - 1.0) < 1e-15) break;
+  }
+  return h;
+}
+
+double IncompleteBeta(double a, double b, double x) {
+  if (x <= 0.0) return 0.0;
+  if (x >= 1.0) return 1.0;
+  const double front =
+      std::exp(std::lgamma(a + b) - std::lgamma(a) - std::lgamma(b) + a * std::log(x) + b * std::log1p(-x));
+  if (x < (a + 1.0) / (a + b + 2.0)) return front * BetaContinuedFraction(a, b, x) / a;
+  return 1.0 - front * BetaContinuedFraction(b, a, 1.0 - x) / b;
+}
+
+// P(T <= t) for Student's t with dof degrees of freedom.
+double StudentTCdf(double t, double dof) {
+  const double tail = 0.5 * IncompleteBeta(0.5 * dof, 0.5, dof / (dof + t * t));
+  return t >= 0.0 ? 1.0 - tail : tail;
+}
+
+}  // namespace
+
+double StudentTQuantile(double probability, double dof) {
+  MPDEM_ASSERT(probability > 0.0 && probability < 1.0 && dof > 0.0, "t quantile needs 0 < P < 1, dof > 0");
+  if (probability < 0.5) return -StudentTQuantile(1.0 - probability, dof);
+  double lo = 0.0, hi = 1.0;
+  while (StudentTCdf(hi, dof) < probability && hi < 1e12) hi *= 2.0;
+  for (int i = 0; i < 200 && hi - lo > 1e-14 * hi; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (StudentTCdf(mid, dof) < probability ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOptions& options) {
+  if (auto message = options.Validate()) throw UserError(*message);
+  FitResult result;
+  result.options = options;
+  detail::Problem problem = detail::BuildProblem(curves, options, result.warnings);
+  for (int i = 0; i < kNumParameters; ++i)
+    if (options.free[i]) result.free_index.push_back(i);
+  const int num_free = static_cast<int>(result.free_index.size());
+  const int n = static_cast<int>(problem.observations.size());
+  result.residuals = n;
+
+  // 1. closed form, 2. global search (its best includes the closed-form start), 3. LM.
+  result.closed_form_start = detail::ClosedFormStart(problem, result.closed_form_note);
+  result.closed_form_cost = detail::Cost(problem, result.closed_form_start);
+  const detail::GlobalResult global = detail::GlobalSearchStart(problem, result.closed_form_start);
+  result.global_best = global.best;
+  result.global_cost = global.cost;
+  result.global_evaluations = global.evaluations;
+  // A robust loss makes the cost non-convex far from the solution; like IRLS, start it from
+  // the plain least-squares estimate (the starts above are least-squares too).
+  detail::ParameterVector local_start = global.best;
+  if (options.loss != Loss::kNone) {
+    const detail::LocalResult plain = detail::SolveLocal(problem, global.best, Loss::kNone);
+    if (plain.usable) local_start = plain.value;
+  }
+  const detail::LocalResult local = detail::SolveLocal(problem, local_start);
+  if (!local.usable)
+    throw TaskError("calibrate.multipoint_fit: Levenberg-Marquardt failed (" + local.termination + "): " + local.message);
+  result.value = local.value;
+  result.cost = local.cost;
+  result.termination = local.termination;
+  result.termination_message = local.message;
+  result.iterations = local.iterations;
+  if (local.termination == "NO_CONVERGENCE")
+    result.warnings.push_back("Levenberg-Marquardt stopped at max_iterations = " + std::to_string(options.max_iterations) +
+                              " before converging: " + local.message);
+  result.sigma2 = n > num_free ? 2.0 * local.cost / (n - num_free) : kNaN;
+
+  for (int k = 0; k < num_free; ++k) {
+    const int i = result.free_index[k];
+    const double tol = 1e-9 * (options.upper[i] - options.lower[i]);
+    result.at_bound[i] = result.value[i] - options.lower[i] <= tol || options.upper[i] - result.value[i] <= tol;
+    if (result.at_bound[i])
+      result.warnings.push_back(std::string(kParameterNames[i]) + " is at its " +
+                                (result.value[i] - options.lower[i] <= tol ? "lower" : "upper") + " bound " +
+                                Fmt(result.value[i] - options.lower[i] <= tol ? options.lower[i] : options.upper[i]) +
+                                ": its standard error assumes an interior minimum and is not reliable");
+  }
+
+  // Identifiability from the SVD of J with unit-norm columns (scale-free: it measures only
+  // how collinear the parameters' effects on the residuals are).
+  std::vector<bool> unresolved(kNumParameters, false);
+  if (num_free > 0) {
+    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> jac(
+        local.jacobian.data(), n, num_free);
+    Eigen::VectorXd norms = jac.colwise().norm().transpose();
+    Eigen::MatrixXd normalised = jac;
+    for (int k = 0; k < num_free; ++k)
+      if (norms[k] > 0.0) normalised.col(k) /= norms[k];
+    // Singular values of the small R factor equal those of J.
+    Eigen::HouseholderQR<Eigen::MatrixXd> qr(normalised);
+    const Eigen::MatrixXd r = qr.matrixQR().topRows(num_free).triangularView<Eigen::Upper>();
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(r, Eigen::ComputeFullV);
+    const Eigen::VectorXd s = svd.singularValues();
+    for (int k = 0; k < num_free; ++k) result.singular_values.push_back(s[k]);
+    if (s[num_free - 1] > 0.0) result.condition_number = s[0] / s[num_free - 1];
+    for (int k = 0; k < num_free; ++k) {
+      if (norms[k] == 0.0) {
+        unresolved[result.free_index[k]] = true;
+        result.identifiable = false;
+        result.warnings.push_back("not identifiable: " + std::string(kParameterNames[result.free_index[k]]) +
+                                  " has no effect on the model forces of the supplied cases");
+      }
+    }
+    for (int j = 0; j < num_free; ++j) {
+      if (s[j] >= kRankTolerance * s[0]) continue;
+      const Eigen::VectorXd v = svd.matrixV().col(j);
+      // Parameter direction d_k = v_k / |J_k|: moving along it leaves the residuals unchanged.
+      Eigen::VectorXd d(num_free);
+      for (int k = 0; k < num_free; ++k) d[k] = norms[k] > 0.0 ? v[k] / norms[k] : 0.0;
+      std::string names, direction;
+      bool any = false;
+      for (int k = 0; k < num_free; ++k) {
+        if (norms[k] == 0.0 || std::abs(v[k]) < 0.05) continue;
+        const int i = result.free_index[k];
+        unresolved[i] = true;
+        names += std::string(any ? ", " : "") + kParameterNames[i];
+        direction += std::string(any ? ", " : "") + "d" + kParameterNames[i] + " = " + Fmt(d[k] / d.cwiseAbs().maxCoeff(), 3);
+        any = true;
+      }
+      if (!any) continue;
+      result.identifiable = false;
+      result.warnings.push_back("not identifiable: the supplied cases cannot separate " + names +
+                                "; the model forces do not change along (" + direction +
+                                ") (singular value " + Fmt(s[j] / s[0], 2) + " of the largest)");
+    }
+    if (!result.identifiable) {
+      // Name the classical degeneracy when every case loads all its plates equally.
+      bool all_equal = true;
+      for (const detail::CaseData& c : problem.cases) all_equal = all_equal && c.num_groups() == 1;
+      if (all_equal)
+        result.warnings.push_back(
+            "every case loads all of its plates equally (e.g. triaxial only): such data fix only "
+            "n = p + m(p+1) and A Z^m (1 + Z beta)^n (Z = number of plates); add uniaxial and ratio "
+            "cases (unequal plate rates) to separate A, p, m and beta");
+    } else if (result.condition_number && *result.condition_number > kPoorConditioning) {
+      result.warnings.push_back("poorly conditioned: condition number " + Fmt(*result.condition_number, 3) +
+                                " of the scaled Jacobian; expect large, strongly correlated standard errors");
+    }
+
+    // Covariance scaled by sigma^2 = 2 cost / (n - p).
+    if (local.covariance_ok && std::isfinite(result.sigma2)) {
+      result.covariance = local.covariance;
+      for (double& c : result.covariance) c *= result.sigma2;
+      result.correlation.assign(result.covariance.size(), kNaN);
+      for (int a = 0; a < num_free; ++a) {
+        const int i = result.free_index[a];
+        const double var = result.covariance[a * num_free + a];
+        if (!unresolved[i] && var >= 0.0) result.se[i] = std::sqrt(var);
+      }
+      for (int a = 0; a < num_free; ++a)
+        for (int b = 0; b < num_free; ++b) {
+          const int i = result.free_index[a], j = result.free_index[b];
+          if (result.se[i] && result.se[j] && *result.se[i] > 0.0 && *result.se[j] > 0.0)
+            result.correlation[a * num_free + b] = result.covariance[a * num_free + b] / (*result.se[i] * *result.se[j]);
+        }
+    } else {
+      result.warnings.push_back("covariance could not be computed: no standard errors");
+    }
+  }
+
+  // Per-case model curves and statistics, in newtons, unweighted.
+  double ss_res = 0.0, ss_tot = 0.0, sum = 0.0;
+  int count = 0;
+  for (const detail::Observation& o : problem.observations) sum += o.data_N, ++count;
+  const double mean_all = count > 0 ? sum / count : 0.0;
+  for (int ci = 0; ci < static_cast<int>(problem.cases.size()); ++ci) {
+    const detail::CaseData& c = problem.cases[ci];
+    CaseResult cr;
+    cr.name = c.name;
+    for (const auto& g : c.groups) {
+      std::vector<int> plates;
+      for (int k : g) plates.push_back(c.contacts[k]);
+      cr.groups.push_back(plates);
+    }
+    cr.step = c.step;
+    cr.used.assign(c.used.begin(), c.used.end());
+    cr.loading_strain = c.loading_strain;
+    cr.strain = c.group_strain;
+    cr.force_data_N = c.group_force_N;
+    cr.force_model_N = detail::CaseModelForces(problem, ci, result.value);
+    cr.scale = c.scale;
+    cr.weight = c.weight;
+    double case_sum = 0.0, case_res = 0.0, case_tot = 0.0;
+    int points = 0;
+    for (int r = 0; r < c.rows(); ++r)
+      if (c.used[r])
+        for (int q = 0; q < c.num_groups(); ++q) case_sum += c.group_force_N[r * c.num_groups() + q], ++points;
+    const double case_mean = points > 0 ? case_sum / points : 0.0;
+    for (int r = 0; r < c.rows(); ++r) {
+      if (!c.used[r]) continue;
+      for (int q = 0; q < c.num_groups(); ++q) {
+        const int i = r * c.num_groups() + q;
+        const double e = cr.force_model_N[i] - cr.force_data_N[i];
+        case_res += e * e;
+        case_tot += (cr.force_data_N[i] - case_mean) * (cr.force_data_N[i] - case_mean);
+        if (c.weight > 0.0) {
+          ss_res += e * e;
+          ss_tot += (cr.force_data_N[i] - mean_all) * (cr.force_data_N[i] - mean_all);
+        }
+      }
+    }
+    cr.points = points;
+    cr.rms_N = points > 0 ? std::sqrt(case_res / points) : kNaN;
+    cr.r2 = case_tot > 0.0 ? 1.0 - case_res / case_tot : kNaN;
+    result.cases.push_back(std::move(cr));
+  }
+  result.rms_N = count > 0 ? std::sqrt(ss_res / count) : kNaN;
+  result.r2 = ss_tot > 0.0 ? 1.0 - ss_res / ss_tot : kNaN;
+  return result;
+}
+
+Json FitResult::SummaryJson() const {
+  const int num_free = static_cast<int>(free_index.size());
+  const double dof = residuals - num_free;
+  const double t = dof > 0 ? StudentTQuantile(0.975, dof) : kNaN;
+  Json parameters = Json::object();
+  for (int i = 0; i < kNumParameters; ++i) {
+    Json p = {{"value", value[i]}, {"free", options.free[i]}, {"at_bound", at_bound[i]},
+              {"bounds", {options.lower[i], options.upper[i]}}};
+    if (se[i] && std::isfinite(t)) {
+      p["se"] = *se[i];
+      p["ci95"] = {value[i] - t * *se[i], value[i] + t * *se[i]};
+    } else {
+      p["se"] = nullptr;
+      p["ci95"] = nullptr;
+    }
+    parameters[kParameterNames[i]] = p;
+  }
+  Json correlation_json = Json::array();
+  for (int a = 0; a < num_free; ++a) {
+    Json row = Json::array();
+    for (int b = 0; b < num_free; ++b)
+      row.push_back(correlation.empty() ? Json(nullptr) : NumberOrNull(correlation[a * num_free + b]));
+    correlation_json.push_back(row);
+  }
+  Json free_names = Json::array();
+  for (int i : free_index) free_names.push_back(kParameterNames[i]);
+  Json cases_json = Json::object();
+  for (const CaseResult& c : cases)
+    cases_json[c.name] = {{"rms_N", NumberOrNull(c.rms_N)}, {"r2", NumberOrNull(c.r2)}, {"points", c.points},
+                          {"weight", c.weight}, {"plate_groups", c.groups}};
+  Json start = {{"closed_form", Json::object()}, {"global", Json::object()}};
+  for (int i = 0; i < kNumParameters; ++i) {
+    start["closed_form"][kParameterNames[i]] = closed_form_start[i];
+    start["global"][kParameterNames[i]] = global_best[i];
+  }
+  start["closed_form"]["cost"] = NumberOrNull(closed_form_cost);
+  start["closed_form"]["note"] = closed_form_note;
+  start["global"]["cost"] = NumberOrNull(global_cost);
+  start["global"]["algorithm"] = ToString(options.global);
+  start["global"]["evaluations"] = global_evaluations;
+  return {{"law", law::ToString(options.variant)},
+          {"hertz", options.hertz},
+          {"weighting", ToString(options.weighting)},
+          {"plate_groups", ToString(options.plate_groups)},
+          {"loss", ToString(options.loss)},
+          {"parameters", parameters},
+          {"free", free_names},
+          {"cost", cost},
+          {"sigma2", NumberOrNull(sigma2)},
+          {"residuals", residuals},
+          {"rms_N", NumberOrNull(rms_N)},
+          {"r2", NumberOrNull(r2)},
+          {"cases", cases_json},
+          {"correlation", correlation_json},
+          {"singular_values", singular_values},
+          {"condition_number", condition_number ? NumberOrNull(*condition_number) : Json(nullptr)},
+          {"identifiable", identifiable},
+          {"warnings", warnings},
+          {"termination", termination},
+          {"termination_message", termination_message},
+          {"iterations", iterations},
+          {"start", start}};
+}
+
+void FitResult::Write(engine::ArtifactWriter& out) const {
+  const std::size_t np = kNumParameters, nf = free_index.size();
+  std::vector<std::string> names(kParameterNames.begin(), kParameterNames.end()), free_names;
+  std::vector<double> se_values(np, kNaN), lower(options.lower.begin(), options.lower.end()),
+      upper(options.upper.begin(), options.upper.end());
+  std::vector<std::int64_t> is_free(np);
+  for (std::size_t i = 0; i < np; ++i) {
+    if (se[i]) se_values[i] = *se[i];
+    is_free[i] = options.free[i] ? 1 : 0;
+  }
+  for (int i : free_index) free_names.push_back(kParameterNames[i]);
+  out.WriteStrings("parameters/name", names);
+  out.WriteDoubles("parameters/value", value, {np});
+  out.WriteDoubles("parameters/se", se_values, {np});
+  out.WriteInts("parameters/free", is_free, {np});
+  out.WriteDoubles("parameters/lower", lower, {np});
+  out.WriteDoubles("parameters/upper", upper, {np});
+  if (nf > 0) {
+    out.WriteStrings("free_parameters", free_names);
+    if (!covariance.empty()) {
+      out.WriteDoubles("covariance", covariance, {nf, nf});
+      out.WriteDoubles("correlation", correlation, {nf, nf});
+    }
+    out.WriteDoubles("singular_values", singular_values, {nf});
+  }
+  out.SetAttribute("", "law", law::ToString(options.variant));
+  out.SetAttribute("", "weighting", ToString(options.weighting));
+  out.SetAttribute("", "cost", cost);
+  out.SetAttribute("", "sigma2", sigma2);
+  std::vector<std::string> case_names;
+  for (const CaseResult& c : cases) {
+    case_names.push_back(c.name);
+    const std::string g = "cases/" + c.name + "/";
+    const std::size_t rows = c.step.size(), groups = c.groups.size();
+    std::vector<std::int64_t> step(c.step.begin(), c.step.end()), used(rows), group_of_plate(kPlates, -1);
+    for (std::size_t r = 0; r < rows; ++r) used[r] = c.used[r] ? 1 : 0;
+    for (std::size_t q = 0; q < groups; ++q)
+      for (int a : c.groups[q]) group_of_plate[a] = static_cast<std::int64_t>(q);
+    std::vector<double> residual(c.force_data_N.size()), weighted(c.force_data_N.size());
+    for (std::size_t i = 0; i < residual.size(); ++i) {
+      residual[i] = c.force_model_N[i] - c.force_data_N[i];
+      weighted[i] = std::sqrt(c.weight) * residual[i] / c.scale[i];
+    }
+    out.WriteInts(g + "step", step, {rows});
+    out.WriteInts(g + "used", used, {rows});
+    out.WriteInts(g + "group_of_plate", group_of_plate, {static_cast<std::size_t>(kPlates)});
+    out.WriteDoubles(g + "loading_strain", c.loading_strain, {rows});
+    out.WriteDoubles(g + "strain", c.strain, {rows, groups});
+    out.WriteDoubles(g + "force_data_N", c.force_data_N, {rows, groups});
+    out.WriteDoubles(g + "force_model_N", c.force_model_N, {rows, groups});
+    out.WriteDoubles(g + "residual_N", residual, {rows, groups});
+    out.WriteDoubles(g + "weighted_residual", weighted, {rows, groups});
+    out.SetAttribute(g + "force_model_N", "doc", "model force of each plate group (mean over its plates), N");
+  }
+  out.WriteStrings("case_names", case_names);
+}
+
+std::string FitResult::BriefReport() const {
+  std::ostringstream o;
+  o << "multipoint fit (" << law::ToString(options.variant) << "): " << termination << " after " << iterations
+    << " iterations, " << residuals << " residuals, rms " << Fmt(rms_N) << " N, R^2 " << Fmt(r2, 6)
+    << (identifiable ? "" : ", NOT identifiable") << "\n";
+  for (int i = 0; i < kNumParameters; ++i) {
+    o << "  " << std::left << std::setw(12) << kParameterNames[i] << std::setw(12) << Fmt(value[i], 6);
+    if (!options.free[i]) o << " (fixed)";
+    else if (se[i]) o << " +- " << Fmt(*se[i], 3);
+    else o << " +- (unresolved)";
+    if (at_bound[i]) o << " at bound";
+    o << "\n";
+  }
+  return o.str();
+}
+
+}  // namespace mpdem::calibrate::fit

@@ -1,0 +1,415 @@
+#include "mpdem/calibrate/pd/lps.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "mpdem/engine/error.h"
+
+namespace mpdem::calibrate::pd {
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+}
+
+LpsKernel::LpsKernel(const Grain& grain, const LpsMaterial& material)
+    : grain_(grain), material_(material) {
+  const int n = grain.nodes;
+  const double delta = grain.horizon_m;
+  const double k = material.bulk_modulus_Pa, mu = material.shear_modulus_Pa;
+  c_short_ = 270.0 * k / (kPi * delta * delta * delta * delta);
+  short_cap_m_ = 1.35 * grain.spacing_m;
+  theta_.assign(n, 0.0);
+  ab_.assign(2 * n, 0.0);
+  alpha_.resize(n);
+  for (int i = 0; i < n; ++i) alpha_[i] = 15.0 * mu / grain.weighted_volume[i];
+  ElasticCoefficients();
+  if (plastic()) {
+    psi0_.resize(n);
+    for (int i = 0; i < n; ++i) {
+      double m2 = 0.0;  // M2_i = sum_j omega^2 |xi|^2 taper V_j
+      for (std::int64_t b = grain.offset[i]; b < grain.offset[i + 1]; ++b) {
+        const double len = grain.bond_length_m[b];
+        m2 += grain.Omega(len) * grain.bond_weight[b] * len * len;
+      }
+      const double m = grain.weighted_volume[i];
+      psi0_[i] = 2.5 * material.yield_stress_Pa * material.yield_stress_Pa * m2 / (m * m);
+    }
+    edp_.assign(grain.bonds(), 0.0);
+    MPDEM_ASSERT(grain.bonds() < (std::int64_t{1} << 31), "too many bonds for 32-bit reverse index");
+    reverse_.resize(grain.bonds());
+    for (int i = 0; i < n; ++i)
+      for (std::int64_t b = grain.offset[i]; b < grain.offset[i + 1]; ++b) {
+        const int j = grain.neighbor[b];
+        const auto begin = grain.neighbor.begin() + grain.offset[j];
+        const auto end = grain.neighbor.begin() + grain.offset[j + 1];
+        const auto it = std::lower_bound(begin, end, i);
+        MPDEM_ASSERT(it != end && *it == i, "families must be symmetric");
+        reverse_[b] = static_cast<std::int32_t>(it - grain.neighbor.begin());
+      }
+  }
+  if (material.critical_stretch > 0.0) broken_.assign(grain.bonds(), 0);
+  pair_offset_.assign(n + 1, 0);
+}
+
+void LpsKernel::ElasticCoefficients() {
+  // Elastic state: A_i = (3k - 5 mu) theta_i / m_i, B_i = 15 mu / m_i; A is set per pass.
+  for (int i = 0; i < grain_.nodes; ++i) ab_[2 * i + 1] = alpha_[i];
+}
+
+std::int64_t LpsKernel::bytes_per_bond() const {
+  std::int64_t bytes = sizeof(std::int32_t) + 2 * sizeof(double);  // neighbour, |xi|, weight
+  if (plastic()) bytes += sizeof(double) + sizeof(std::int32_t);
+  if (!broken_.empty()) bytes += 1;
+  return bytes;
+}
+
+void LpsKernel::ThetaPass(const double* y, int threads) {
+  const Grain& g = grain_;
+  const std::int64_t* off = g.offset.data();
+  const std::int32_t* nb = g.neighbor.data();
+  const double* len = g.bond_length_m.data();
+  const double* w = g.bond_weight.data();
+  const double sc = material_.critical_stretch;
+  const bool fracture = !broken_.empty();
+  std::uint8_t* broken = broken_.data();
+  const double k = material_.bulk_modulus_Pa, mu = material_.shear_modulus_Pa;
+  const bool elastic = !plastic();
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (int i = 0; i < g.nodes; ++i) {
+    const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
+    double acc = 0.0;
+    for (std::int64_t b = off[i]; b < off[i + 1]; ++b) {
+      const int j = nb[b];
+      const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
+      const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+      const double e = r - len[b];
+      if (fracture) {
+        // Both copies of a bond see the same stretch (exact negation), so both break together.
+        if (!broken[b] && e > sc * len[b]) broken[b] = 1;
+        if (broken[b]) continue;
+      }
+      acc += w[b] * len[b] * e;
+    }
+    const double m = g.weighted_volume[i];
+    theta_[i] = 3.0 * acc / m;
+    if (elastic) ab_[2 * i] = (3.0 * k - 5.0 * mu) * theta_[i] / m;
+  }
+}
+
+void LpsKernel::ReturnPass(const double* y, int threads) {
+  const Grain& g = grain_;
+  const double k = material_.bulk_modulus_Pa;
+  const bool fracture = !broken_.empty();
+  const bool unit_omega = g.influence == Influence::kOne;
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (int i = 0; i < g.nodes; ++i) {
+    const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
+    const double th3 = theta_[i] / 3.0;
+    double norm2 = 0.0;  // |t_trial|^2 / alpha^2 = sum omega w (e^d - e^dp)^2
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+      if (fracture && broken_[b]) continue;
+      const int j = g.neighbor[b];
+      const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
+      const double len = g.bond_length_m[b];
+      const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+      const double ed = r - len - th3 * len - edp_[b];
+      norm2 += (unit_omega ? 1.0 : 1.0 / len) * g.bond_weight[b] * ed * ed;
+    }
+    const double a = alpha_[i];
+    const double trial = a * std::sqrt(norm2);
+    const double limit = std::sqrt(2.0 * psi0_[i]);
+    const double s = trial > limit ? limit / trial : 1.0;
+    const double m = g.weighted_volume[i];
+    ab_[2 * i] = 3.0 * k * theta_[i] / m - s * a * th3;
+    ab_[2 * i + 1] = s * a;
+  }
+}
+
+void LpsKernel::ComputeForce(std::span<const double> y_span, std::span<double> force, int threads) {
+  const Grain& g = grain_;
+  MPDEM_ASSERT(y_span.size() == 3 * static_cast<std::size_t>(g.nodes) && force.size() == y_span.size(),
+               "positions and forces must be [3n]");
+  const double* y = y_span.data();
+  ThetaPass(y, threads);
+  if (plastic()) ReturnPass(y, threads);
+
+  const std::int64_t* off = g.offset.data();
+  const std::int32_t* nb = g.neighbor.data();
+  const double* len = g.bond_length_m.data();
+  const double* w = g.bond_weight.data();
+  const double* ab = ab_.data();
+  const double* vol = g.volume_m3.data();
+  const double* edp = edp_.data();
+  const std::int32_t* rev = reverse_.data();
+  const std::uint8_t* broken = broken_.data();
+  const bool fracture = !broken_.empty(), plastic_state = plastic();
+  const bool repulsion = material_.repulsion;
+  const double cs_over_delta = c_short_ / g.horizon_m, cap = short_cap_m_;
+  double* f = force.data();
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (int i = 0; i < g.nodes; ++i) {
+    const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
+    const double ai = ab[2 * i], bi = ab[2 * i + 1];
+    double f0 = 0.0, f1 = 0.0, f2 = 0.0;
+    for (std::int64_t b = off[i]; b < off[i + 1]; ++b) {
+      const int j = nb[b];
+      const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
+      const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+      const double e = r - len[b];
+      double scalar = 0.0;  // (t_ij + t_ji) taper V_j
+      if (!fracture || !broken[b]) {
+        scalar = w[b] * ((ai + ab[2 * j]) * len[b] + (bi + ab[2 * j + 1]) * e);
+        if (plastic_state) scalar -= w[b] * (bi * edp[b] + ab[2 * j + 1] * edp[rev[b]]);
+      }
+      if (repulsion) {
+        const double dmin = std::min(0.9 * len[b], cap);
+        if (r < dmin) scalar -= cs_over_delta * (dmin - r) * vol[j];
+      }
+      const double s = scalar / r;
+      f0 += s * d0;
+      f1 += s * d1;
+      f2 += s * d2;
+    }
+    if (repulsion) {
+      for (std::int64_t p = pair_offset_[i]; p < pair_offset_[i + 1]; ++p) {
+        const int j = pair_neighbor_[p];
+        const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
+        const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+        if (r >= cap) continue;
+        const double s = -cs_over_delta * (cap - r) * vol[j] / r;
+        f0 += s * d0;
+        f1 += s * d1;
+        f2 += s * d2;
+      }
+    }
+    f[3 * i] = f0;
+    f[3 * i + 1] = f1;
+    f[3 * i + 2] = f2;
+  }
+}
+
+LpsEnergies LpsKernel::Energies(std::span<const double> y_span, int threads,
+                                std::vector<double>* density) {
+  const Grain& g = grain_;
+  const double* y = y_span.data();
+  ThetaPass(y, threads);
+  if (plastic()) ReturnPass(y, threads);
+  const double k = material_.bulk_modulus_Pa;
+  const bool fracture = !broken_.empty(), plastic_state = plastic();
+  const double cs_over_delta = c_short_ / g.horizon_m, cap = short_cap_m_;
+  std::vector<double> strain(g.nodes), dissipation(g.nodes), repulsion(g.nodes);
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (int i = 0; i < g.nodes; ++i) {
+    const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
+    const double th3 = theta_[i] / 3.0;
+    double dev = 0.0, rep = 0.0;  // sum w (e^d - e^dp)^2 ; sum V_j (d - r)^2
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+      const int j = g.neighbor[b];
+      const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
+      const double len = g.bond_length_m[b];
+      const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+      if (!fracture || !broken_[b]) {
+        const double ed = r - len - th3 * len - (plastic_state ? edp_[b] : 0.0);
+        dev += g.bond_weight[b] * ed * ed;
+      }
+      const double dmin = std::min(0.9 * len, cap);
+      if (material_.repulsion && r < dmin) rep += g.volume_m3[j] * (dmin - r) * (dmin - r);
+    }
+    if (material_.repulsion)
+      for (std::int64_t p = pair_offset_[i]; p < pair_offset_[i + 1]; ++p) {
+        const int j = pair_neighbor_[p];
+        const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
+        const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+        if (r < cap) rep += g.volume_m3[j] * (cap - r) * (cap - r);
+      }
+    // W_i = k theta^2/2 + (alpha/2) s^2 sum w (e^d - e^dp)^2 ; after the return
+    // e^d - e^dp_new = s (e^d - e^dp), and the plastic work is s (1 - s) alpha sum w (.)^2.
+    const double s = ab_[2 * i + 1] / alpha_[i];
+    const double vi = g.volume_m3[i];
+    strain[i] = vi * (0.5 * k * theta_[i] * theta_[i] + 0.5 * alpha_[i] * s * s * dev);
+    dissipation[i] = vi * s * (1.0 - s) * alpha_[i] * dev;
+    // Each pair is seen from both ends: pair energy c_S V_i V_j (d - r)^2 / (2 delta).
+    repulsion[i] = vi * 0.25 * cs_over_delta * rep;
+  }
+  if (density) {
+    density->resize(g.nodes);
+    for (int i = 0; i < g.nodes; ++i) (*density)[i] = strain[i] / g.volume_m3[i];
+  }
+  LpsEnergies out;  // fixed-order sums: identical for any thread count
+  for (int i = 0; i < g.nodes; ++i) {
+    out.strain_J += strain[i];
+    out.dissipation_J += dissipation[i];
+    out.repulsion_J += repulsion[i];
+  }
+  return out;
+}
+
+std::vector<double> LpsKernel::ForceState(int i, std::span<const double> y_span) const {
+  const Grain& g = grain_;
+  const double* y = y_span.data();
+  std::vector<double> t;
+  for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+    const int j = g.neighbor[b];
+    double r2 = 0.0;
+    for (int a = 0; a < 3; ++a) r2 += (y[3 * j + a] - y[3 * i + a]) * (y[3 * j + a] - y[3 * i + a]);
+    const double len = g.bond_length_m[b];
+    const bool intact = broken_.empty() || !broken_[b];
+    const double edp = plastic() ? edp_[b] : 0.0;
+    // t_ij = omega (A_i |xi| + B_i (e - e^dp))
+    t.push_back(intact ? g.Omega(len) * (ab_[2 * i] * len + ab_[2 * i + 1] * (std::sqrt(r2) - len - edp)) : 0.0);
+  }
+  return t;
+}
+
+double LpsKernel::CommitPlastic(std::span<const double> y_span, int threads) {
+  if (!plastic()) return 0.0;
+  const double dissipation = Energies(y_span, threads).dissipation_J;
+  const Grain& g = grain_;
+  const double* y = y_span.data();
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (int i = 0; i < g.nodes; ++i) {
+    const double s = ab_[2 * i + 1] / alpha_[i];
+    if (s >= 1.0) continue;
+    const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
+    const double th3 = theta_[i] / 3.0;
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+      if (!broken_.empty() && broken_[b]) continue;
+      const int j = g.neighbor[b];
+      const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
+      const double len = g.bond_length_m[b];
+      const double ed = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) - len - th3 * len;
+      edp_[b] += (1.0 - s) * (ed - edp_[b]);
+    }
+  }
+  return dissipation;
+}
+
+void LpsKernel::BuildShortRangePairs(std::span<const double> y_span, double radius_m) {
+  const Grain& g = grain_;
+  const int n = g.nodes;
+  const double* y = y_span.data();
+  pair_offset_.assign(n + 1, 0);
+  pair_neighbor_.clear();
+  if (!material_.repulsion) return;
+  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+  for (int i = 0; i < n; ++i)
+    for (int c = 0; c < 3; ++c) {
+      lo[c] = std::min(lo[c], y[3 * i + c]);
+      hi[c] = std::max(hi[c], y[3 * i + c]);
+    }
+  int dims[3];
+  for (int c = 0; c < 3; ++c) dims[c] = std::max(1, static_cast<int>((hi[c] - lo[c]) / radius_m) + 1);
+  auto cell_of = [&](int i, int c) {
+    return std::min(dims[c] - 1, static_cast<int>((y[3 * i + c] - lo[c]) / radius_m));
+  };
+  const std::int64_t cells = static_cast<std::int64_t>(dims[0]) * dims[1] * dims[2];
+  std::vector<std::int64_t> start(cells + 1, 0);
+  std::vector<std::int64_t> cell(n);
+  for (int i = 0; i < n; ++i) {
+    cell[i] = (static_cast<std::int64_t>(cell_of(i, 2)) * dims[1] + cell_of(i, 1)) * dims[0] + cell_of(i, 0);
+    ++start[cell[i] + 1];
+  }
+  for (std::int64_t c = 0; c < cells; ++c) start[c + 1] += start[c];
+  std::vector<int> sorted(n);
+  {
+    std::vector<std::int64_t> fill(start.begin(), start.end() - 1);
+    for (int i = 0; i < n; ++i) sorted[fill[cell[i]]++] = i;
+  }
+  const double r2max = radius_m * radius_m;
+  std::vector<std::vector<std::int32_t>> found(n);
+#pragma omp parallel for schedule(static)
+  for (int i = 0; i < n; ++i) {
+    const int ci[3] = {cell_of(i, 0), cell_of(i, 1), cell_of(i, 2)};
+    const auto fam_begin = g.neighbor.begin() + g.offset[i];
+    const auto fam_end = g.neighbor.begin() + g.offset[i + 1];
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int cx = ci[0] + dx, cy = ci[1] + dy, cz = ci[2] + dz;
+          if (cx < 0 || cy < 0 || cz < 0 || cx >= dims[0] || cy >= dims[1] || cz >= dims[2]) continue;
+          const std::int64_t c = (static_cast<std::int64_t>(cz) * dims[1] + cy) * dims[0] + cx;
+          for (std::int64_t q = start[c]; q < start[c + 1]; ++q) {
+            const int j = sorted[q];
+            if (j == i) continue;
+            double r2 = 0.0;
+            for (int a = 0; a < 3; ++a) r2 += (y[3 * j + a] - y[3 * i + a]) * (y[3 * j + a] - y[3 * i + a]);
+            if (r2 > r2max) continue;
+            if (std::binary_search(fam_begin, fam_end, j)) continue;  // bonded: handled in the bond loop
+            found[i].push_back(j);
+          }
+        }
+    std::sort(found[i].begin(), found[i].end());
+  }
+  for (int i = 0; i < n; ++i) pair_offset_[i + 1] = pair_offset_[i] + static_cast<std::int64_t>(found[i].size());
+  pair_neighbor_.reserve(pair_offset_[n]);
+  for (int i = 0; i < n; ++i) pair_neighbor_.insert(pair_neighbor_.end(), found[i].begin(), found[i].end());
+}
+
+std::vector<double> LpsKernel::StiffnessBound() const {
+  const Grain& g = grain_;
+  const int n = g.nodes;
+  const double k = material_.bulk_modulus_Pa, mu = material_.shear_modulus_Pa;
+  // |M_a| * |M|_1 <= (1 + sqrt 3)/2 bounds a row of the 3x3 block M (x) M.
+  const double row = 0.5 * (1.0 + std::sqrt(3.0));
+  std::vector<double> c(n), p(n);  // |dA_i/dtheta_i| and sum_l |d theta_i / d y_l|
+  for (int i = 0; i < n; ++i) {
+    const double m = g.weighted_volume[i];
+    c[i] = std::abs(3.0 * k - 5.0 * mu) / m;
+    double s = 0.0;
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) s += g.bond_weight[b] * g.bond_length_m[b];
+    p[i] = 3.0 * s / m;
+  }
+  std::vector<double> bound(n);
+  const double cs_over_delta = c_short_ / g.horizon_m;
+  for (int i = 0; i < n; ++i) {
+    double direct = 0.0, coupling = 0.0, rep = 0.0;
+    double sx = 0.0, sy = 0.0, sz = 0.0;  // S_i = sum_j w |xi| M_ij (zero inside the body)
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+      const int j = g.neighbor[b];
+      const double len = g.bond_length_m[b], w = g.bond_weight[b];
+      direct += w * (alpha_[i] + alpha_[j]);
+      coupling += w * len * c[j] * p[j];
+      for (int a = 0; a < 3; ++a) {
+        const double d = (g.position_m[3 * j + a] - g.position_m[3 * i + a]) / len * w * len;
+        (a == 0 ? sx : a == 1 ? sy : sz) += d;
+      }
+      if (material_.repulsion && 0.9 * len <= short_cap_m_) rep += cs_over_delta * g.volume_m3[j];
+    }
+    const double s_norm = std::sqrt(sx * sx + sy * sy + sz * sz);
+    // Diagonal block plus off-diagonal blocks: twice the bond sum (Gershgorin).
+    bound[i] = row * (2.0 * direct + 2.0 * rep + 2.0 * coupling + 2.0 * c[i] * s_norm * p[i]);
+  }
+  return bound;
+}
+
+double LpsKernel::MinBondRatio(std::span<const double> y_span) const {
+  const Grain& g = grain_;
+  const double* y = y_span.data();
+  const double* x = g.position_m.data();
+  double lowest = 1e300;
+  for (int i = 0; i < g.nodes; ++i)
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+      const int j = g.neighbor[b];
+      double dot = 0.0;
+      for (int a = 0; a < 3; ++a) dot += (y[3 * j + a] - y[3 * i + a]) * (x[3 * j + a] - x[3 * i + a]);
+      lowest = std::min(lowest, dot / (g.bond_length_m[b] * g.bond_length_m[b]));
+    }
+  return lowest;
+}
+
+std::vector<double> LpsKernel::NodeDamage() const {
+  const Grain& g = grain_;
+  std::vector<double> damage(g.nodes, 0.0);
+  if (broken_.empty()) return damage;
+  for (int i = 0; i < g.nodes; ++i) {
+    double total = 0.0, lost = 0.0;
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+      total += g.bond_weight[b];
+      if (broken_[b]) lost += g.bond_weight[b];
+    }
+    damage[i] = total > 0 ? lost / total : 0.0;
+  }
+  return damage;
+}
+
+}  // namespace mpdem::calibrate::pd

@@ -1,0 +1,15 @@
+execute_process(COMMAND git describe --always --dirty --tags
+  WORKING_DIRECTORY ${SOURCE_DIR} OUTPUT_VARIABLE version
+  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0 OR version STREQUAL "")
+  set(version "${FALLBACK}-nogit")
+endif()
+set(content "namespace mpdem { const char* CodeVersion() { return \"${version}\"; } }\n")
+if(EXISTS ${OUTPUT})
+  file(READ ${OUTPUT} old)
+else()
+  set(old "")
+endif()
+if(NOT old STREQUAL content)
+  file(WRITE ${OUTPUT} "${content}")
+endif()

@@ -1,0 +1,152 @@
+// Stage kinds: the unit of work the engine knows. A stage library (calibrate/, validate/)
+// implements StageKind for each kind and registers it by name in a Registry from its
+// Register...Stages() function, called explicitly by the executable (static
+// self-registration is silently dropped by linkers). The engine knows nothing else of them.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "mpdem/engine/artifact.h"
+
+namespace mpdem::engine {
+
+// Parameter types in a manifest. kFile is a path (resolved relative to the manifest's
+// directory); its content hash, not its path or time, enters the task key. kAny leaves the
+// check to StageKind::Check (e.g. a loading case that is a name or an array of 12 rates).
+enum class ParamType { kBool, kInteger, kNumber, kString, kArray, kObject, kFile, kAny };
+std::string ToString(ParamType type);
+std::optional<ParamType> ParamTypeFromString(const std::string& name);
+
+struct ParamSpec {
+  std::string name;
+  ParamType type = ParamType::kNumber;
+  Json default_value;  // filled in when the manifest omits the parameter; null allowed
+  std::string unit;    // SI unit ("m", "Pa", "N", "s", "1" for dimensionless, "" if n/a)
+  std::optional<double> minimum;  // inclusive bounds for kInteger/kNumber
+  std::optional<double> maximum;
+  bool exclusive_minimum = false;  // true: value must be > minimum
+  bool exclusive_maximum = false;
+  std::vector<std::string> choices;  // allowed values for kString (empty: any string)
+  bool nullable = false;             // null is an allowed value
+  bool required = false;             // no default: the manifest must give it
+  std::string doc;                   // one line
+};
+
+struct InputSpec {
+  std::string role;
+  bool required = true;
+  // many = false: exactly one artifact per task; an upstream stage with k tasks then gives
+  // k tasks of this stage (map). many = true: every task of the upstream stage(s) arrives
+  // under this role (fan-in), e.g. every loading case of a PD sweep into one fit.
+  bool many = false;
+  std::vector<std::string> kinds;  // accepted upstream kinds (empty: any)
+  std::string doc;
+};
+
+// One upstream artifact handed to a task.
+struct InputArtifact {
+  std::string key;
+  std::string stage;  // manifest stage name
+  std::string label;  // task label, e.g. "pd[case=uniaxial]"
+  std::string kind;
+  int version = 0;
+  std::filesystem::path file;  // published HDF5 artifact
+  Json params;                 // resolved params of the upstream task
+  Json summary;
+  ArtifactReader Open() const { return ArtifactReader(file); }
+};
+
+class Logger {
+ public:
+  explicit Logger(std::function<void(const std::string& level, const std::string& message)> sink)
+      : sink_(std::move(sink)) {}
+  void Info(const std::string& message) const { sink_("info", message); }
+  void Warn(const std::string& message) const { sink_("warning", message); }
+
+ private:
+  std::function<void(const std::string&, const std::string&)> sink_;
+};
+
+struct StageContext {
+  const Json& params;  // fully resolved: defaults filled, kFile values as absolute paths
+  const std::map<std::string, std::vector<InputArtifact>>& inputs;  // by role
+  int threads = 1;       // the executor's budget for this task; never a parameter
+  std::string key;       // this task's key
+  std::string label;     // this task's label
+  const Logger& log;
+  ArtifactWriter& artifact;
+
+  // Convenience: the single artifact of a many = false role, or nullptr if absent.
+  const InputArtifact* Input(const std::string& role) const {
+    auto it = inputs.find(role);
+    if (it == inputs.end() || it->second.empty()) return nullptr;
+    return &it->second.front();
+  }
+};
+
+class StageKind {
+ public:
+  virtual ~StageKind() = default;
+  virtual std::string name() const = 0;  // e.g. "pd.plate_confinement"
+  // Bumped by hand when results change meaning; enters every task key of this kind.
+  virtual int version() const = 0;
+  virtual std::string doc() const = 0;  // one paragraph
+  virtual std::vector<ParamSpec> params() const = 0;
+  virtual std::vector<InputSpec> inputs() const = 0;
+  // Checks beyond type/bounds/choices, on resolved params (e.g. cross-field constraints, the
+  // inner structure of a kObject). Return a message whose first word is the offending
+  // parameter's name (or dotted sub-path: "bounds.A"); the engine prefixes the JSON path.
+  virtual std::optional<std::string> Check(const Json& /*params*/) const { return std::nullopt; }
+  // Runs the task: write arrays into ctx.artifact and return the summary (small JSON of the
+  // headline results; `mpdem show` prints it, the lock file records it). Throw to fail.
+  virtual Json Run(StageContext& ctx) const = 0;
+};
+
+class Registry {
+ public:
+  // Aborts (a bug) if the name is registered twice.
+  void Register(std::unique_ptr<StageKind> kind);
+  const StageKind* Find(const std::string& name) const;  // nullptr if unknown
+  std::vector<std::string> Names() const;                // sorted
+  // The schema `mpdem stages --json` prints: {kind: {version, doc, params: [...], inputs: [...]}}.
+  Json Schemas() const;
+
+ private:
+  std::map<std::string, std::unique_ptr<StageKind>> kinds_;
+};
+
+// `mpdem bench NAME [args...]`: each library registers its benchmarks here, like stage kinds.
+// The function parses its own arguments, prints its results (JSON with --json), and returns
+// the exit status (0 ok, 2 bad arguments).
+struct BenchCommand {
+  std::string name;  // "engine", "pd", "fit", "dem"
+  std::string doc;
+  std::function<int(const std::vector<std::string>& args, std::ostream& out)> run;
+};
+
+class BenchRegistry {
+ public:
+  void Register(BenchCommand command);
+  const BenchCommand* Find(const std::string& name) const;
+  std::vector<std::string> Names() const;
+
+ private:
+  std::map<std::string, BenchCommand> commands_;
+};
+
+// Google Benchmark driver shared by the bench commands: runs `body` repeatedly (at least
+// min_time_s) through benchmark::RegisterBenchmark and returns the mean wall nanoseconds per
+// call of `body`.
+double MeasureNanosecondsPerCall(const std::string& name, const std::function<void()>& body,
+                                 double min_time_s = 0.5);
+
+// Peak resident set size of this process (bytes), from getrusage.
+std::int64_t PeakRssBytes();
+
+}  // namespace mpdem::engine

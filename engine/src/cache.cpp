@@ -1,0 +1,382 @@
+#include "cache.h"
+
+#include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <thread>
+
+#include "mpdem/engine/error.h"
+
+namespace mpdem::engine {
+
+namespace fs = std::filesystem;
+
+double UnixTimeNow() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+namespace {
+
+constexpr const char* kSchema = R"sql(
+CREATE TABLE IF NOT EXISTS tasks(
+  key TEXT PRIMARY KEY, stage TEXT NOT NULL, label TEXT NOT NULL, kind TEXT NOT NULL,
+  version INTEGER NOT NULL, params TEXT NOT NULL, inputs TEXT NOT NULL, status TEXT NOT NULL,
+  artifact TEXT, file_sha256 TEXT, data_sha256 TEXT, summary TEXT, provenance TEXT,
+  error TEXT, seconds REAL, recorded_at REAL);
+CREATE INDEX IF NOT EXISTS tasks_by_stage ON tasks(stage, recorded_at);
+CREATE TABLE IF NOT EXISTS claims(key TEXT PRIMARY KEY, pid INTEGER NOT NULL, host TEXT NOT NULL,
+  start REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS runs(run_id TEXT PRIMARY KEY, manifest TEXT, started REAL,
+  finished REAL, status TEXT, tasks TEXT);
+)sql";
+
+constexpr const char* kTaskColumns =
+    "key, stage, label, kind, version, params, inputs, status, artifact, file_sha256, "
+    "data_sha256, summary, provenance, error, seconds, recorded_at";
+
+// RAII prepared statement.
+class Stmt {
+ public:
+  Stmt(sqlite3* db, const std::string& sql) : db_(db) {
+    if (sqlite3_prepare_v2(db, sql.c_str(), -1, &s_, nullptr) != SQLITE_OK)
+      throw std::runtime_error(std::string("cache index: ") + sqlite3_errmsg(db) + " in: " + sql);
+  }
+  ~Stmt() { sqlite3_finalize(s_); }
+  Stmt& Bind(int i, const std::string& v) {
+    sqlite3_bind_text(s_, i, v.c_str(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+    return *this;
+  }
+  Stmt& Bind(int i, double v) {
+    sqlite3_bind_double(s_, i, v);
+    return *this;
+  }
+  Stmt& Bind(int i, long long v) {
+    sqlite3_bind_int64(s_, i, v);
+    return *this;
+  }
+  bool Step() {
+    const int rc = sqlite3_step(s_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    throw std::runtime_error(std::string("cache index: ") + sqlite3_errmsg(db_));
+  }
+  void Reset() {
+    sqlite3_reset(s_);
+    sqlite3_clear_bindings(s_);
+  }
+  std::string Text(int i) const {
+    const auto* p = sqlite3_column_text(s_, i);
+    return p ? reinterpret_cast<const char*>(p) : "";
+  }
+  double Double(int i) const { return sqlite3_column_double(s_, i); }
+  long long Int(int i) const { return sqlite3_column_int64(s_, i); }
+
+ private:
+  sqlite3* db_;
+  sqlite3_stmt* s_ = nullptr;
+};
+
+Json ParseOr(const std::string& text, Json fallback) {
+  if (text.empty()) return fallback;
+  return Json::parse(text, nullptr, false);
+}
+
+TaskRecord ReadTask(const Stmt& s) {
+  TaskRecord r;
+  r.key = s.Text(0);
+  r.stage = s.Text(1);
+  r.label = s.Text(2);
+  r.kind = s.Text(3);
+  r.version = static_cast<int>(s.Int(4));
+  r.params = ParseOr(s.Text(5), Json::object());
+  r.inputs = ParseOr(s.Text(6), Json::object());
+  r.status = s.Text(7);
+  r.artifact = s.Text(8);
+  r.file_sha256 = s.Text(9);
+  r.data_sha256 = s.Text(10);
+  r.summary = ParseOr(s.Text(11), Json::object());
+  r.provenance = ParseOr(s.Text(12), Json::object());
+  r.error = s.Text(13);
+  r.seconds = s.Double(14);
+  r.recorded_at = s.Double(15);
+  return r;
+}
+
+}  // namespace
+
+std::string Cache::HostName() {
+  char buf[256] = {};
+  gethostname(buf, sizeof buf - 1);
+  return buf;
+}
+
+bool Cache::ClaimIsStale(const ClaimInfo& claim) {
+  if (claim.host != HostName()) return false;  // cannot tell for another host
+  return kill(static_cast<pid_t>(claim.pid), 0) != 0 && errno == ESRCH;
+}
+
+Cache::Cache(const fs::path& dir, bool create) : dir_(fs::absolute(dir).lexically_normal()) {
+  std::error_code ec;
+  if (create) {
+    fs::create_directories(dir_ / "artifacts", ec);
+    if (ec) throw UserError("cache directory " + dir_.string() + ": cannot create: " + ec.message());
+    if (access(dir_.c_str(), W_OK) != 0 || access((dir_ / "artifacts").c_str(), W_OK) != 0)
+      throw UserError("cache directory " + dir_.string() + ": not writable");
+  } else if (!fs::exists(dir_ / "index.sqlite")) {
+    throw UserError("no cache at " + dir_.string() + " (use --cache DIR or MPDEM_CACHE, or run a manifest first)");
+  }
+  const int flags = create ? SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE : SQLITE_OPEN_READWRITE;
+  if (sqlite3_open_v2((dir_ / "index.sqlite").c_str(), &db_, flags, nullptr) != SQLITE_OK) {
+    const std::string why = db_ ? sqlite3_errmsg(db_) : "out of memory";
+    sqlite3_close(db_);
+    db_ = nullptr;
+    throw UserError("cache index " + (dir_ / "index.sqlite").string() + ": cannot open: " + why);
+  }
+  sqlite3_busy_timeout(db_, 30000);
+  try {
+    Exec("PRAGMA journal_mode=WAL");
+    // NORMAL is durable in WAL mode except for the last transactions on power loss; artifacts
+    // are fsynced before they are recorded, so a lost record only means a recomputation.
+    Exec("PRAGMA synchronous=NORMAL");
+    Exec(kSchema);
+  } catch (const std::exception& e) {
+    sqlite3_close(db_);
+    db_ = nullptr;
+    throw UserError("cache index " + (dir_ / "index.sqlite").string() + ": " + e.what());
+  }
+}
+
+Cache::~Cache() {
+  if (db_) sqlite3_close(db_);
+}
+
+void Cache::Exec(const std::string& sql) {
+  char* err = nullptr;
+  if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err) != SQLITE_OK) {
+    std::string why = err ? err : "unknown error";
+    sqlite3_free(err);
+    throw std::runtime_error("cache index: " + why);
+  }
+}
+
+void Cache::Begin(bool immediate) { Exec(immediate ? "BEGIN IMMEDIATE" : "BEGIN"); }
+void Cache::Commit() { Exec("COMMIT"); }
+void Cache::Rollback() { sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr); }
+
+std::vector<TaskRecord> Cache::FindOk(const std::vector<std::string>& keys) {
+  std::vector<TaskRecord> out;
+  Begin(false);
+  try {
+    Stmt s(db_, std::string("SELECT ") + kTaskColumns + " FROM tasks WHERE key = ? AND status = 'ok'");
+    for (const auto& k : keys) {
+      s.Bind(1, k);
+      if (s.Step()) out.push_back(ReadTask(s));
+      s.Reset();
+    }
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+  return out;
+}
+
+std::optional<TaskRecord> Cache::Find(const std::string& key) {
+  Stmt s(db_, std::string("SELECT ") + kTaskColumns + " FROM tasks WHERE key = ?");
+  s.Bind(1, key);
+  if (s.Step()) return ReadTask(s);
+  return std::nullopt;
+}
+
+std::vector<TaskRecord> Cache::FindPrefix(const std::string& prefix) {
+  Stmt s(db_, std::string("SELECT ") + kTaskColumns + " FROM tasks WHERE substr(key, 1, ?) = ?");
+  s.Bind(1, static_cast<long long>(prefix.size())).Bind(2, prefix);
+  std::vector<TaskRecord> out;
+  while (s.Step()) out.push_back(ReadTask(s));
+  return out;
+}
+
+std::vector<TaskRecord> Cache::FindLabel(const std::string& label) {
+  Stmt s(db_, std::string("SELECT ") + kTaskColumns +
+                  " FROM tasks WHERE label = ? ORDER BY recorded_at DESC");
+  s.Bind(1, label);
+  std::vector<TaskRecord> out;
+  while (s.Step()) out.push_back(ReadTask(s));
+  return out;
+}
+
+std::vector<TaskRecord> Cache::All() {
+  Stmt s(db_, std::string("SELECT ") + kTaskColumns + " FROM tasks ORDER BY recorded_at");
+  std::vector<TaskRecord> out;
+  while (s.Step()) out.push_back(ReadTask(s));
+  return out;
+}
+
+std::optional<TaskRecord> Cache::LastOfStage(const std::string& stage, const std::string& key) {
+  Stmt s(db_, std::string("SELECT ") + kTaskColumns +
+                  " FROM tasks WHERE stage = ? AND key != ? ORDER BY recorded_at DESC LIMIT 1");
+  s.Bind(1, stage).Bind(2, key);
+  if (s.Step()) return ReadTask(s);
+  return std::nullopt;
+}
+
+Cache::Claim Cache::TryClaim(const std::string& key, TaskRecord* done) {
+  Begin(true);
+  try {
+    if (done) {  // null: --force, an existing result is not reused
+      Stmt s(db_, std::string("SELECT ") + kTaskColumns + " FROM tasks WHERE key = ? AND status = 'ok'");
+      s.Bind(1, key);
+      if (s.Step()) {
+        TaskRecord r = ReadTask(s);
+        if (fs::exists(ArtifactFile(r))) {
+          *done = std::move(r);
+          Commit();
+          return Claim::kDone;
+        }
+      }
+    }
+    {
+      Stmt s(db_, "SELECT key, pid, host, start FROM claims WHERE key = ?");
+      s.Bind(1, key);
+      if (s.Step()) {
+        ClaimInfo c{s.Text(0), s.Text(2), static_cast<long>(s.Int(1)), s.Double(3)};
+        const bool mine = c.host == HostName() && c.pid == static_cast<long>(getpid());
+        if (!mine && !ClaimIsStale(c)) {
+          Commit();
+          return Claim::kBusy;
+        }
+      }
+    }
+    Stmt ins(db_, "INSERT OR REPLACE INTO claims(key, pid, host, start) VALUES (?, ?, ?, ?)");
+    ins.Bind(1, key).Bind(2, static_cast<long long>(getpid())).Bind(3, HostName()).Bind(4, UnixTimeNow());
+    ins.Step();
+    Commit();
+    return Claim::kClaimed;
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+void Cache::Record(const TaskRecord& r) {
+  Begin(true);
+  try {
+    Stmt s(db_, std::string("INSERT OR REPLACE INTO tasks(") + kTaskColumns +
+                    ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+    s.Bind(1, r.key).Bind(2, r.stage).Bind(3, r.label).Bind(4, r.kind);
+    s.Bind(5, static_cast<long long>(r.version)).Bind(6, r.params.dump()).Bind(7, r.inputs.dump());
+    s.Bind(8, r.status).Bind(9, r.artifact).Bind(10, r.file_sha256).Bind(11, r.data_sha256);
+    s.Bind(12, r.summary.dump()).Bind(13, r.provenance.dump()).Bind(14, r.error);
+    s.Bind(15, r.seconds).Bind(16, r.recorded_at > 0 ? r.recorded_at : UnixTimeNow());
+    s.Step();
+    Stmt d(db_, "DELETE FROM claims WHERE key = ?");
+    d.Bind(1, r.key);
+    d.Step();
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+void Cache::ReleaseClaims(const std::vector<std::string>& keys) {
+  if (keys.empty()) return;
+  Begin(true);
+  try {
+    Stmt d(db_, "DELETE FROM claims WHERE key = ? AND pid = ? AND host = ?");
+    for (const auto& k : keys) {
+      d.Bind(1, k).Bind(2, static_cast<long long>(getpid())).Bind(3, HostName());
+      d.Step();
+      d.Reset();
+    }
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+std::vector<ClaimInfo> Cache::Claims() {
+  Stmt s(db_, "SELECT key, pid, host, start FROM claims ORDER BY start");
+  std::vector<ClaimInfo> out;
+  while (s.Step()) out.push_back({s.Text(0), s.Text(2), static_cast<long>(s.Int(1)), s.Double(3)});
+  return out;
+}
+
+void Cache::RemoveStaleClaims() {
+  const auto claims = Claims();
+  Begin(true);
+  try {
+    Stmt d(db_, "DELETE FROM claims WHERE key = ? AND pid = ? AND host = ?");
+    for (const auto& c : claims)
+      if (ClaimIsStale(c)) {
+        d.Bind(1, c.key).Bind(2, static_cast<long long>(c.pid)).Bind(3, c.host);
+        d.Step();
+        d.Reset();
+      }
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+void Cache::Remove(const std::string& key) {
+  Begin(true);
+  try {
+    Stmt d(db_, "DELETE FROM tasks WHERE key = ?");
+    d.Bind(1, key);
+    d.Step();
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+void Cache::RecordRun(const RunRecord& run) {
+  Begin(true);
+  try {
+    Stmt s(db_, "INSERT OR REPLACE INTO runs(run_id, manifest, started, finished, status, tasks) VALUES (?, ?, ?, ?, ?, ?)");
+    s.Bind(1, run.run_id).Bind(2, run.manifest).Bind(3, run.started).Bind(4, run.finished);
+    s.Bind(5, run.status).Bind(6, run.tasks.dump());
+    s.Step();
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+std::vector<RunRecord> Cache::Runs() {
+  Stmt s(db_, "SELECT run_id, manifest, started, finished, status, tasks FROM runs ORDER BY started");
+  std::vector<RunRecord> out;
+  while (s.Step()) {
+    RunRecord r;
+    r.run_id = s.Text(0);
+    r.manifest = s.Text(1);
+    r.started = s.Double(2);
+    r.finished = s.Double(3);
+    r.status = s.Text(4);
+    r.tasks = ParseOr(s.Text(5), Json::array());
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+void Cache::DeleteRun(const std::string& run_id) {
+  Begin(true);
+  try {
+    Stmt d(db_, "DELETE FROM runs WHERE run_id = ?");
+    d.Bind(1, run_id);
+    d.Step();
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+}  // namespace mpdem::engine

@@ -1,0 +1,96 @@
+// The cache index: <cache>/index.sqlite (WAL, busy timeout, BEGIN IMMEDIATE for writes) and
+// the artifacts beside it (DESIGN.md section 7). Only the scheduling process writes the
+// index; workers only write artifact files.
+#pragma once
+
+#include <sqlite3.h>
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mpdem/engine/artifact.h"
+
+namespace mpdem::engine {
+
+struct TaskRecord {
+  std::string key, stage, label, kind;
+  int version = 0;
+  Json params = Json::object();  // lock form: kFile values as {"path", "sha256"}
+  Json inputs = Json::object();  // {role: key | [keys]}
+  std::string status;            // "ok" or "failed"
+  std::string artifact;          // relative to the cache directory ("" when failed)
+  std::string file_sha256, data_sha256;
+  Json summary = Json::object();
+  Json provenance = Json::object();
+  std::string error;
+  double seconds = 0.0;
+  double recorded_at = 0.0;  // Unix time
+};
+
+struct ClaimInfo {
+  std::string key, host;
+  long pid = 0;
+  double start = 0.0;
+};
+
+struct RunRecord {
+  std::string run_id, manifest, status;
+  double started = 0.0, finished = 0.0;
+  Json tasks = Json::array();  // [{key, label, status}]
+};
+
+class Cache {
+ public:
+  // Opens (creating when create is true) the cache. Throws UserError when the directory
+  // cannot be created or written, or (create false) does not exist.
+  Cache(const std::filesystem::path& dir, bool create);
+  ~Cache();
+  Cache(const Cache&) = delete;
+  Cache& operator=(const Cache&) = delete;
+
+  const std::filesystem::path& dir() const { return dir_; }
+  std::filesystem::path ArtifactFile(const TaskRecord& r) const { return dir_ / r.artifact; }
+
+  // The ok records among keys, read in one transaction.
+  std::vector<TaskRecord> FindOk(const std::vector<std::string>& keys);
+  std::optional<TaskRecord> Find(const std::string& key);
+  std::vector<TaskRecord> FindPrefix(const std::string& prefix);
+  std::vector<TaskRecord> FindLabel(const std::string& label);  // newest first
+  std::vector<TaskRecord> All();
+  // The newest record of a stage other than `key` (for `plan --explain`).
+  std::optional<TaskRecord> LastOfStage(const std::string& stage, const std::string& key);
+
+  enum class Claim { kClaimed, kDone, kBusy };
+  // BEGIN IMMEDIATE: an ok record -> kDone (filled into *done; done == nullptr never reuses,
+  // for --force); a live claim by another
+  // process -> kBusy; otherwise (no claim, or a stale one: dead pid on this host) -> kClaimed.
+  Claim TryClaim(const std::string& key, TaskRecord* done);
+  // Records the result and releases the claim, in one transaction.
+  void Record(const TaskRecord& record);
+  void ReleaseClaims(const std::vector<std::string>& keys);
+  std::vector<ClaimInfo> Claims();
+  void RemoveStaleClaims();
+  void Remove(const std::string& key);
+
+  void RecordRun(const RunRecord& run);
+  std::vector<RunRecord> Runs();
+  void DeleteRun(const std::string& run_id);
+
+  static std::string HostName();
+  // True when a claim's process is known dead (same host, no such pid).
+  static bool ClaimIsStale(const ClaimInfo& claim);
+
+ private:
+  void Exec(const std::string& sql);
+  void Begin(bool immediate);
+  void Commit();
+  void Rollback();
+  std::filesystem::path dir_;
+  sqlite3* db_ = nullptr;
+};
+
+double UnixTimeNow();
+
+}  // namespace mpdem::engine

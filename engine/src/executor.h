@@ -1,0 +1,67 @@
+// The seam between the scheduler and the place a task runs: the scheduler hands ready tasks
+// (TaskJob) to an Executor and records the TaskOutcome it gets back. LocalExecutor forks one
+// child process per task (crash isolation); an MPI executor would send the same job to a
+// worker rank, which calls RunTaskJob and sends the outcome back.
+#pragma once
+
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "artifact_store.h"
+#include "mpdem/engine/stage.h"
+
+namespace mpdem::engine {
+
+struct TaskJob {
+  int index = -1;  // the scheduler's task index, echoed in the outcome
+  const StageKind* kind = nullptr;
+  std::string key, stage, label;
+  Json params;       // resolved (absolute file paths)
+  Json lock_params;  // recorded in provenance
+  Json input_keys;   // {role: key | [keys]}
+  std::map<std::string, std::vector<InputArtifact>> inputs;
+  int threads = 1;
+  std::filesystem::path cache_dir;
+};
+
+struct TaskOutcome {
+  int index = -1;
+  bool ok = false;
+  std::string error;
+  PublishedArtifact artifact;
+  Json summary = Json::object();
+  Json provenance = Json::object();
+  double seconds = 0.0;
+};
+
+// Log lines a running task emits (level, message), forwarded by the executor.
+using TaskLogSink = std::function<void(const TaskJob& job, const std::string& level,
+                                       const std::string& message)>;
+
+class Executor {
+ public:
+  virtual ~Executor() = default;
+  virtual int slots() const = 0;    // tasks it can run at once
+  virtual int running() const = 0;  // tasks started and not yet returned
+  virtual void Start(TaskJob job) = 0;
+  // Waits up to timeout_s for tasks to finish; returns those that did (maybe none).
+  virtual std::vector<TaskOutcome> Wait(double timeout_s) = 0;
+  // Stops every running task (interrupt); their outcomes are dropped.
+  virtual void CancelAll() = 0;
+};
+
+// Runs a job in the calling process: sets the OpenMP thread budget, calls StageKind::Run,
+// publishes the artifact. Never throws: failures come back as ok = false.
+TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log);
+
+struct LocalExecutorOptions {
+  int slots = 1;
+  double task_timeout_s = 0.0;  // 0: none
+  TaskLogSink log;
+};
+std::unique_ptr<Executor> MakeLocalExecutor(LocalExecutorOptions options);
+
+}  // namespace mpdem::engine

@@ -1,0 +1,551 @@
+#include "mpi_executor.h"
+
+#include <mpi.h>
+#include <sched.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <optional>
+#include <thread>
+
+#include "mpdem/engine/error.h"
+
+namespace mpdem::engine {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Message tags. Rank 0 -> worker: kJob, kCancel, kPing, kHello, kDetach, kShutdown.
+// Worker -> rank 0: kResult, kHeartbeat, kLog.
+enum Tag : int {
+  kJob = 1,
+  kCancel = 2,
+  kPing = 3,
+  kHello = 4,
+  kDetach = 5,
+  kShutdown = 6,
+  kResult = 11,
+  kHeartbeat = 12,
+  kLog = 13,
+};
+
+double SecondsSince(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// Polling back-off: 20 us after activity, doubling to 2 ms when idle. Keeps the latency of a
+// task hand-over well below a millisecond without spinning on a shared core.
+class Backoff {
+ public:
+  void Reset() { us_ = 20; }
+  void Sleep() {
+    std::this_thread::sleep_for(std::chrono::microseconds(us_));
+    us_ = std::min(us_ * 2, 2000);
+  }
+
+ private:
+  int us_ = 20;
+};
+
+struct Message {
+  int source = -1;
+  int tag = 0;
+  std::string text;
+};
+
+// A non-blocking receive of one message from `source` (MPI_ANY_SOURCE allowed).
+std::optional<Message> TryReceive(int source) {
+  int flag = 0;
+  MPI_Status status;
+  MPI_Iprobe(source, MPI_ANY_TAG, MPI_COMM_WORLD, &flag, &status);
+  if (!flag) return std::nullopt;
+  int count = 0;
+  MPI_Get_count(&status, MPI_CHAR, &count);
+  Message m;
+  m.source = status.MPI_SOURCE;
+  m.tag = status.MPI_TAG;
+  m.text.resize(static_cast<std::size_t>(count));
+  MPI_Recv(m.text.data(), count, MPI_CHAR, status.MPI_SOURCE, status.MPI_TAG, MPI_COMM_WORLD,
+           MPI_STATUS_IGNORE);
+  return m;
+}
+
+// Blocking send, used by workers (rank 0 is alive while it has work for them) and for the
+// small control messages whose eager delivery never blocks.
+void Send(int dest, int tag, const std::string& text) {
+  MPI_Send(text.data(), static_cast<int>(text.size()), MPI_CHAR, dest, tag, MPI_COMM_WORLD);
+}
+
+// Rank 0's sends are non-blocking and never waited for: a message to a dead worker must not
+// hang the scheduler. The buffer lives in the returned holder until the request completes.
+struct PendingSend {
+  std::string buffer;
+  MPI_Request request = MPI_REQUEST_NULL;
+};
+
+void SendAsync(std::vector<std::unique_ptr<PendingSend>>& pending, int dest, int tag,
+               std::string text) {
+  auto p = std::make_unique<PendingSend>();
+  p->buffer = std::move(text);
+  MPI_Isend(p->buffer.data(), static_cast<int>(p->buffer.size()), MPI_CHAR, dest, tag,
+            MPI_COMM_WORLD, &p->request);
+  pending.push_back(std::move(p));
+}
+
+void ReapSends(std::vector<std::unique_ptr<PendingSend>>& pending) {
+  for (auto it = pending.begin(); it != pending.end();) {
+    int done = 0;
+    MPI_Test(&(*it)->request, &done, MPI_STATUS_IGNORE);
+    it = done ? pending.erase(it) : it + 1;
+  }
+}
+
+Json InputToJson(const InputArtifact& a) {
+  return {{"key", a.key},         {"stage", a.stage},   {"label", a.label},
+          {"kind", a.kind},       {"version", a.version}, {"file", a.file.string()},
+          {"params", a.params},   {"summary", a.summary}};
+}
+
+InputArtifact InputFromJson(const Json& j) {
+  InputArtifact a;
+  a.key = j.at("key").get<std::string>();
+  a.stage = j.at("stage").get<std::string>();
+  a.label = j.at("label").get<std::string>();
+  a.kind = j.at("kind").get<std::string>();
+  a.version = j.at("version").get<int>();
+  a.file = j.at("file").get<std::string>();
+  a.params = j.at("params");
+  a.summary = j.at("summary");
+  return a;
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------------------ wire format
+
+Json TaskJobToJson(const TaskJob& job) {
+  Json inputs = Json::object();
+  for (const auto& [role, list] : job.inputs) {
+    Json arr = Json::array();
+    for (const auto& a : list) arr.push_back(InputToJson(a));
+    inputs[role] = arr;
+  }
+  return {{"index", job.index},
+          {"kind", job.kind->name()},
+          {"version", job.kind->version()},
+          {"key", job.key},
+          {"stage", job.stage},
+          {"label", job.label},
+          {"params", job.params},
+          {"lock_params", job.lock_params},
+          {"input_keys", job.input_keys},
+          {"inputs", inputs},
+          {"threads", job.threads},
+          {"cache_dir", job.cache_dir.string()}};
+}
+
+TaskJob TaskJobFromJson(const Json& j, const Registry& registry) {
+  TaskJob job;
+  job.index = j.at("index").get<int>();
+  const std::string kind = j.at("kind").get<std::string>();
+  job.kind = registry.Find(kind);
+  if (!job.kind)
+    throw TaskError("MPI worker: stage kind '" + kind +
+                    "' is not registered in this executable (ranks run different builds?)");
+  if (job.kind->version() != j.at("version").get<int>())
+    throw TaskError("MPI worker: stage kind '" + kind + "' has version " +
+                    std::to_string(job.kind->version()) + " here but " +
+                    std::to_string(j.at("version").get<int>()) +
+                    " on rank 0 (ranks run different builds?)");
+  job.key = j.at("key").get<std::string>();
+  job.stage = j.at("stage").get<std::string>();
+  job.label = j.at("label").get<std::string>();
+  job.params = j.at("params");
+  job.lock_params = j.at("lock_params");
+  job.input_keys = j.at("input_keys");
+  for (const auto& [role, arr] : j.at("inputs").items())
+    for (const auto& a : arr) job.inputs[role].push_back(InputFromJson(a));
+  job.threads = j.at("threads").get<int>();
+  job.cache_dir = j.at("cache_dir").get<std::string>();
+  return job;
+}
+
+Json TaskOutcomeToJson(const TaskOutcome& o) {
+  return {{"ok", o.ok},
+          {"error", o.error},
+          {"file", o.artifact.file.string()},
+          {"file_sha256", o.artifact.file_sha256},
+          {"data_sha256", o.artifact.data_sha256},
+          {"summary", o.summary},
+          {"provenance", o.provenance},
+          {"seconds", o.seconds}};
+}
+
+TaskOutcome TaskOutcomeFromJson(const Json& j, int index) {
+  TaskOutcome o;
+  o.index = index;
+  o.ok = j.at("ok").get<bool>();
+  o.error = j.at("error").get<std::string>();
+  o.artifact.file = j.at("file").get<std::string>();
+  o.artifact.file_sha256 = j.at("file_sha256").get<std::string>();
+  o.artifact.data_sha256 = j.at("data_sha256").get<std::string>();
+  o.summary = j.at("summary");
+  o.provenance = j.at("provenance");
+  o.seconds = j.at("seconds").get<double>();
+  return o;
+}
+
+// ------------------------------------------------------------------------------ session
+
+MpiSession::MpiSession() {
+  int initialized = 0;
+  MPI_Initialized(&initialized);
+  MPDEM_ASSERT(!initialized, "MpiSession created twice");
+  MPI_Init(nullptr, nullptr);
+  // Errors are returned, not fatal: a send to a lost worker must not abort rank 0.
+  MPI_Comm_set_errhandler(MPI_COMM_WORLD, MPI_ERRORS_RETURN);
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
+  MPI_Comm_size(MPI_COMM_WORLD, &size_);
+}
+
+MpiSession::~MpiSession() {
+  if (rank_ == 0) {
+    // Eager, tiny messages; requests are freed, not waited for (a lost worker never acks).
+    for (int r = 1; r < size_; ++r) {
+      MPI_Request req;
+      MPI_Isend(nullptr, 0, MPI_CHAR, r, kShutdown, MPI_COMM_WORLD, &req);
+      MPI_Request_free(&req);
+    }
+  }
+  MPI_Finalize();
+}
+
+// ------------------------------------------------------------------------------ worker
+
+int RunMpiWorker(MpiSession& session, const Registry& registry) {
+  MPDEM_ASSERT(session.is_worker(), "RunMpiWorker called on rank 0");
+  std::optional<TaskJob> current;  // the job being computed
+  long current_seq = -1;
+  // Settings arrive with kHello; until then rank 0 is planning and silence is normal.
+  double heartbeat_s = 1.0, root_timeout_s = 0.0, task_timeout_s = 0.0;
+  auto last_from_root = Clock::now();
+  auto last_heartbeat = Clock::now();
+  std::unique_ptr<Executor> local;
+  auto make_local = [&] {
+    LocalExecutorOptions opts;
+    opts.slots = 1;
+    opts.task_timeout_s = task_timeout_s;
+    opts.log = [&](const TaskJob&, const std::string& level, const std::string& message) {
+      Send(0, kLog, Json{{"seq", current_seq}, {"level", level}, {"message", message}}.dump());
+    };
+    local = MakeLocalExecutor(opts);
+  };
+  make_local();
+  auto send_result = [&](const TaskOutcome& o) {
+    Send(0, kResult, Json{{"seq", current_seq}, {"outcome", TaskOutcomeToJson(o)}}.dump());
+    current.reset();
+  };
+  Backoff backoff;
+  while (true) {
+    bool activity = false;
+    while (auto m = TryReceive(0)) {
+      activity = true;
+      last_from_root = Clock::now();
+      switch (m->tag) {
+        case kHello: {
+          const Json j = Json::parse(m->text);
+          heartbeat_s = j.at("heartbeat_s").get<double>();
+          root_timeout_s = j.at("worker_timeout_s").get<double>();
+          const double t = j.at("task_timeout_s").get<double>();
+          if (t != task_timeout_s) {
+            task_timeout_s = t;
+            make_local();
+          }
+          break;
+        }
+        case kDetach: root_timeout_s = 0.0; break;
+        case kPing: break;
+        case kCancel:
+          local->CancelAll();
+          current.reset();
+          break;
+        case kShutdown: local->CancelAll(); return 0;
+        case kJob: {
+          const Json j = Json::parse(m->text);
+          current_seq = j.at("seq").get<long>();
+          try {
+            current = TaskJobFromJson(j.at("job"), registry);
+            local->Start(*current);
+          } catch (const std::exception& e) {
+            TaskOutcome o;
+            o.index = j.at("job").value("index", -1);
+            o.error = e.what();
+            send_result(o);
+          }
+          last_heartbeat = Clock::now();
+          break;
+        }
+        default: break;
+      }
+    }
+    if (current) {
+      // Returns as soon as the child finishes, so the hand-over adds no latency.
+      for (const auto& o : local->Wait(0.02)) send_result(o);
+      if (current && SecondsSince(last_heartbeat) >= heartbeat_s) {
+        Send(0, kHeartbeat, "");
+        last_heartbeat = Clock::now();
+      }
+      backoff.Reset();
+      continue;
+    }
+    if (root_timeout_s > 0 && SecondsSince(last_from_root) > root_timeout_s) {
+      std::fprintf(stderr, "mpdem: MPI worker rank %d: no message from rank 0 for %g s; stopping\n",
+                   session.rank(), root_timeout_s);
+      return 1;
+    }
+    if (activity)
+      backoff.Reset();
+    else
+      backoff.Sleep();
+  }
+}
+
+// ------------------------------------------------------------------------------ rank 0
+
+namespace {
+
+class MpiExecutor final : public Executor {
+ public:
+  MpiExecutor(MpiSession& session, MpiExecutorOptions options) : options_(std::move(options)) {
+    const int available = session.size() - 1;
+    if (available < 1)
+      throw UserError(
+          "--executor mpi: no worker ranks; start the run with `mpirun -np N mpdem run ...` and N >= 2 "
+          "(rank 0 schedules, ranks 1..N-1 compute)");
+    const int n = options_.max_workers > 0 ? std::min(options_.max_workers, available) : available;
+    const std::string hello = Json{{"heartbeat_s", options_.heartbeat_s},
+                                   {"worker_timeout_s", options_.worker_timeout_s},
+                                   {"task_timeout_s", options_.task_timeout_s}}
+                                  .dump();
+    for (int r = 1; r <= n; ++r) {
+      Worker w;
+      w.rank = r;
+      w.last_heard = w.last_sent = Clock::now();
+      workers_.push_back(std::move(w));
+      SendAsync(sends_, r, kHello, hello);
+    }
+  }
+
+  ~MpiExecutor() override {
+    CancelAll();
+    // Rank 0 may now be busy without the executor (writing the lock): workers must not take
+    // that silence for a lost rank 0.
+    for (const auto& w : workers_)
+      if (w.alive) SendAsync(sends_, w.rank, kDetach, "");
+    for (auto& p : sends_)
+      if (p->request != MPI_REQUEST_NULL) MPI_Request_free(&p->request);
+  }
+
+  int slots() const override {
+    // At least one, so that the scheduler keeps starting tasks after every worker is lost:
+    // Start() then fails them at once instead of the run stalling.
+    return std::max(1, Alive());
+  }
+
+  int running() const override {
+    // The scheduler calls running() in every loop iteration, also while it sleeps on tasks
+    // claimed by another process: the one regular hook for telling idle workers that rank 0
+    // is alive.
+    const_cast<MpiExecutor*>(this)->PingIdle();
+    int n = 0;
+    for (const auto& w : workers_) n += w.busy;
+    return n + static_cast<int>(immediate_.size());
+  }
+
+  void Start(TaskJob job) override {
+    Worker* w = nullptr;
+    for (auto& c : workers_)
+      if (c.alive && !c.busy) {
+        w = &c;
+        break;
+      }
+    if (!w) {
+      TaskOutcome o;
+      o.index = job.index;
+      o.error = "no MPI worker left (all " + std::to_string(workers_.size()) +
+                " were lost during the run); rerun to compute this task";
+      immediate_.push_back(std::move(o));
+      return;
+    }
+    w->busy = true;
+    w->seq = ++seq_;
+    w->job = std::move(job);
+    w->last_heard = w->last_sent = Clock::now();
+    SendAsync(sends_, w->rank, kJob, Json{{"seq", w->seq}, {"job", TaskJobToJson(w->job)}}.dump());
+  }
+
+  std::vector<TaskOutcome> Wait(double timeout_s) override {
+    std::vector<TaskOutcome> done;
+    const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                          std::chrono::duration<double>(timeout_s));
+    Backoff backoff;
+    while (true) {
+      for (auto& o : immediate_) done.push_back(std::move(o));
+      immediate_.clear();
+      bool activity = false;
+      while (auto m = TryReceive(MPI_ANY_SOURCE)) {
+        activity = true;
+        Handle(*m, done);
+      }
+      ReapSends(sends_);
+      CheckLost(done);
+      PingIdle();
+      if (!done.empty() || Clock::now() >= until || running() == 0) break;
+      if (activity)
+        backoff.Reset();
+      else
+        backoff.Sleep();
+    }
+    return done;
+  }
+
+  void CancelAll() override {
+    for (auto& w : workers_)
+      if (w.busy) {
+        if (w.alive) SendAsync(sends_, w.rank, kCancel, "");
+        w.busy = false;  // a late result carries the old seq and is dropped
+      }
+    immediate_.clear();
+  }
+
+ private:
+  struct Worker {
+    int rank = 0;
+    bool alive = true, busy = false;
+    long seq = -1;
+    TaskJob job;
+    Clock::time_point last_heard, last_sent;
+  };
+
+  int Alive() const {
+    int n = 0;
+    for (const auto& w : workers_) n += w.alive;
+    return n;
+  }
+
+  Worker* ByRank(int rank) {
+    for (auto& w : workers_)
+      if (w.rank == rank) return &w;
+    return nullptr;
+  }
+
+  void Handle(const Message& m, std::vector<TaskOutcome>& done) {
+    Worker* w = ByRank(m.source);
+    if (!w || !w->alive) return;  // beyond max_workers, or declared lost: ignore
+    w->last_heard = Clock::now();
+    if (m.tag == kHeartbeat) return;
+    const Json j = Json::parse(m.text, nullptr, false);
+    if (j.is_discarded() || !w->busy || j.value("seq", -1L) != w->seq) return;  // stale
+    if (m.tag == kLog) {
+      if (options_.log) options_.log(w->job, j.at("level").get<std::string>(), j.at("message").get<std::string>());
+      return;
+    }
+    if (m.tag != kResult) return;
+    TaskOutcome o;
+    try {
+      o = TaskOutcomeFromJson(j.at("outcome"), w->job.index);
+    } catch (const std::exception& e) {
+      o.index = w->job.index;
+      o.error = "malformed result from MPI worker rank " + std::to_string(w->rank) + ": " + e.what();
+    }
+    w->busy = false;
+    done.push_back(std::move(o));
+  }
+
+  void CheckLost(std::vector<TaskOutcome>& done) {
+    for (auto& w : workers_) {
+      if (!w.alive || !w.busy || SecondsSince(w.last_heard) <= options_.worker_timeout_s) continue;
+      w.alive = false;
+      w.busy = false;
+      TaskOutcome o;
+      o.index = w.job.index;
+      char buf[64];
+      std::snprintf(buf, sizeof buf, "%g", options_.worker_timeout_s);
+      o.error = "MPI worker rank " + std::to_string(w.rank) + " lost (no heartbeat for " + buf +
+                " s); rerun to compute this task";
+      o.seconds = SecondsSince(w.last_sent);
+      std::fprintf(stderr, "mpdem: %s: %s\n", w.job.label.c_str(), o.error.c_str());
+      done.push_back(std::move(o));
+    }
+  }
+
+  void PingIdle() {
+    for (auto& w : workers_)
+      if (w.alive && !w.busy && SecondsSince(w.last_sent) >= options_.heartbeat_s) {
+        SendAsync(sends_, w.rank, kPing, "");
+        w.last_sent = Clock::now();
+      }
+  }
+
+  MpiExecutorOptions options_;
+  std::vector<Worker> workers_;
+  std::vector<std::unique_ptr<PendingSend>> sends_;
+  std::vector<TaskOutcome> immediate_;
+  long seq_ = 0;
+};
+
+}  // namespace
+
+std::unique_ptr<Executor> MakeMpiExecutor(MpiSession& session, MpiExecutorOptions options) {
+  MPDEM_ASSERT(!session.is_worker(), "MakeMpiExecutor called on a worker rank");
+  MPDEM_ASSERT(options.heartbeat_s > 0 && options.worker_timeout_s > options.heartbeat_s,
+               "worker timeout must exceed the heartbeat interval");
+  return std::make_unique<MpiExecutor>(session, std::move(options));
+}
+
+// ------------------------------------------------------------------------------ run seam
+
+void MpiRunSupport::AddOptions(CLI::App* run) {
+  run->add_option("--executor", executor,
+                  "where tasks run: local (forked processes on this machine, default) or mpi "
+                  "(start with mpirun -np N: rank 0 schedules, ranks 1..N-1 compute)")
+      ->check(CLI::IsMember({"local", "mpi"}));
+  run->add_option("--mpi-worker-timeout", worker_timeout_s,
+                  "seconds without a heartbeat after which an MPI worker counts as lost and its task fails "
+                  "(default 60)")
+      ->check(CLI::Range(2.0, 1e7));
+}
+
+std::optional<int> MpiRunSupport::StartOrServe(const Registry& registry) {
+  if (executor != "mpi") return std::nullopt;
+  session = std::make_unique<MpiSession>();
+  if (session->is_worker()) {
+    const int status = RunMpiWorker(*session, registry);
+    session.reset();  // MPI_Finalize before the process returns
+    return status;
+  }
+  return std::nullopt;
+}
+
+std::unique_ptr<Executor> MpiRunSupport::MakeExecutor(double task_timeout_s, TaskLogSink log) {
+  MPDEM_ASSERT(session != nullptr, "MakeExecutor without StartOrServe");
+  MpiExecutorOptions o;
+  o.worker_timeout_s = worker_timeout_s;
+  o.heartbeat_s = std::min(1.0, worker_timeout_s / 4);
+  o.task_timeout_s = task_timeout_s;
+  o.log = std::move(log);
+  return MakeMpiExecutor(*session, std::move(o));
+}
+
+int MpiRunSupport::DefaultThreadsPerTask() const {
+  cpu_set_t set;
+  int cores = 1;
+  if (sched_getaffinity(0, sizeof set, &set) == 0) cores = std::max(1, CPU_COUNT(&set));
+  int local = 1;
+  if (const char* env = std::getenv("OMPI_COMM_WORLD_LOCAL_SIZE")) local = std::max(1, std::atoi(env));
+  return std::max(1, cores / local);
+}
+
+}  // namespace mpdem::engine

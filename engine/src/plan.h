@@ -1,0 +1,71 @@
+// Manifest -> validated task graph (DESIGN.md section 7, issue 2 "Manifest", "Tasks, keys").
+//
+// A manifest is {"pipeline": NAME, "stages": {STAGE: {"kind", "params", "inputs", "sweep"}}}.
+// Each stage expands into tasks: one per point of the Cartesian product of its sweep, joined
+// with the tasks of its single-artifact (map) inputs on their shared sweep coordinates.
+// Every error is a UserError naming the manifest, the JSON path and the reason.
+#pragma once
+
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "mpdem/engine/stage.h"
+
+namespace mpdem::engine {
+
+struct Task {
+  std::string key;    // SHA-256 hex of the canonical key document
+  std::string stage;  // manifest stage name
+  std::string label;  // "stage" or "stage[coord=value,...]"
+  std::string kind;
+  int version = 0;
+  const StageKind* stage_kind = nullptr;
+  Json params;       // resolved: defaults filled, kFile values as absolute paths
+  Json lock_params;  // as params, kFile values as {"path": absolute, "sha256": content hash}
+  Json coords;       // sweep coordinates (own and inherited): {param: value}
+  // role -> upstream task indices (in Plan::tasks). many = false roles hold exactly one.
+  std::map<std::string, std::vector<int>> inputs;
+  std::map<std::string, bool> input_is_many;  // role -> fan-in (many) semantics
+  std::vector<int> deps;                      // distinct upstream task indices, sorted
+  // The canonical document whose SHA-256 is the key (kFile values as {"sha256": ...}).
+  std::string key_document;
+
+  Json InputKeys(const std::vector<Task>& all) const;  // {role: key | [keys]}
+};
+
+struct PlanOptions {
+  std::vector<std::string> sets;    // "STAGE.PARAM=VALUE"
+  std::vector<std::string> stages;  // --stage selection (empty: every stage)
+};
+
+struct Plan {
+  std::filesystem::path manifest_path;  // absolute
+  std::string manifest_display;         // as the user wrote it, for messages
+  std::string manifest_sha256;
+  std::string pipeline;
+  std::vector<Task> tasks;  // topological order; inputs point to earlier tasks
+  PlanOptions options;
+};
+
+// Reads, validates and expands a manifest file. Throws UserError.
+Plan BuildPlan(const Registry& registry, const std::filesystem::path& manifest,
+               const PlanOptions& options);
+
+// Same from an already parsed document; file parameters resolve relative to base_dir.
+Plan BuildPlanFromJson(const Registry& registry, const Json& manifest,
+                       const std::string& display_name, const std::filesystem::path& base_dir,
+                       const PlanOptions& options);
+
+// The task key of a key document: SHA-256 over its canonical JSON.
+std::string TaskKey(const std::string& kind, int version, const Json& key_params,
+                    const Json& input_keys, std::string* key_document = nullptr);
+
+// Levenshtein-nearest candidate, or "" when nothing is close (for "did you mean").
+std::string NearestName(const std::string& name, const std::vector<std::string>& candidates);
+
+// Parses JSON text; a syntax error becomes a UserError "display:line:column: invalid JSON: ...".
+Json ParseJsonText(const std::string& text, const std::string& display_name);
+
+}  // namespace mpdem::engine

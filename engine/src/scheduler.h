@@ -1,0 +1,47 @@
+// The scheduler: walks a Plan, reuses cached results, claims and hands ready tasks to an
+// Executor, records every outcome in the cache, skips the dependents of failed tasks.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "cache.h"
+#include "executor.h"
+#include "plan.h"
+
+namespace mpdem::engine {
+
+struct RunOptions {
+  int threads_per_task = 1;  // OpenMP budget handed to each task
+  bool force = false;        // recompute every task of the plan, cached or not
+  double claim_poll_s = 0.1; // how often a task claimed by another process is re-checked
+};
+
+struct TaskRunStatus {
+  std::string status;  // "computed", "cached", "failed", "skipped" (or "pending" if interrupted)
+  double seconds = 0.0;
+  std::string error;
+  TaskRecord record;  // filled for computed, cached and failed tasks
+};
+
+struct RunResult {
+  std::string run_id;
+  std::string status;  // "ok", "failed", "interrupted"
+  std::vector<TaskRunStatus> tasks;  // parallel to Plan::tasks
+  double seconds = 0.0;
+};
+
+class RunObserver {
+ public:
+  virtual ~RunObserver() = default;
+  virtual void OnTaskFinished(const Task& /*task*/, const TaskRunStatus& /*status*/) {}
+  virtual void OnTick(int /*done*/, int /*total*/, const std::vector<std::string>& /*running*/,
+                      double /*elapsed_s*/) {}
+};
+
+RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunOptions& options,
+                  RunObserver* observer);
+
+std::string NewRunId();
+
+}  // namespace mpdem::engine

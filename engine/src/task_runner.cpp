@@ -1,0 +1,84 @@
+// RunTaskJob: what a worker does with one task, wherever it runs.
+#include <omp.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <ctime>
+
+#include "executor.h"
+#include "mpdem/engine/cli.h"
+#include "mpdem/engine/error.h"
+
+namespace mpdem::engine {
+
+namespace {
+std::string IsoTime(std::chrono::system_clock::time_point t) {
+  const std::time_t tt = std::chrono::system_clock::to_time_t(t);
+  std::tm tm{};
+  gmtime_r(&tt, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+double CpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+}  // namespace
+
+TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log) {
+  TaskOutcome out;
+  out.index = job.index;
+  const auto start_wall = std::chrono::system_clock::now();
+  const auto start = std::chrono::steady_clock::now();
+  const double start_cpu = CpuSeconds();
+  try {
+    omp_set_num_threads(job.threads);
+    Logger logger([&](const std::string& level, const std::string& message) {
+      if (log) log(job, level, message);
+    });
+    ArtifactWriter artifact;
+    StageContext ctx{job.params, job.inputs, job.threads, job.key, job.label, logger, artifact};
+    Json summary = job.kind->Run(ctx);
+    if (summary.is_null()) summary = Json::object();
+    const auto end_wall = std::chrono::system_clock::now();
+    const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    char host[256] = {};
+    gethostname(host, sizeof host - 1);
+    Json provenance = {{"key", job.key},
+                       {"stage", job.stage},
+                       {"label", job.label},
+                       {"kind", job.kind->name()},
+                       {"version", job.kind->version()},
+                       {"params", job.lock_params},
+                       {"inputs", job.input_keys},
+                       {"code_version", CodeVersion()},
+                       {"host", host},
+                       {"pid", static_cast<long>(getpid())},
+                       {"start", IsoTime(start_wall)},
+                       {"end", IsoTime(end_wall)},
+                       {"start_unix_s", std::chrono::duration<double>(start_wall.time_since_epoch()).count()},
+                       {"end_unix_s", std::chrono::duration<double>(end_wall.time_since_epoch()).count()},
+                       {"wall_seconds", wall_s},
+                       {"cpu_seconds", CpuSeconds() - start_cpu},
+                       {"threads", job.threads}};
+    out.artifact = PublishArtifact(artifact, summary, provenance, job.cache_dir, job.key);
+    out.summary = std::move(summary);
+    out.provenance = std::move(provenance);
+    out.ok = true;
+  } catch (const std::exception& e) {
+    out.ok = false;
+    out.error = e.what();
+  } catch (...) {
+    out.ok = false;
+    out.error = "unknown exception";
+  }
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+}  // namespace mpdem::engine

@@ -1,0 +1,142 @@
+// Diagnostic stage kinds used by the engine's tests and benchmarks (issue 2):
+//   util.sleep  sleeps `milliseconds`, returns {"value": value} (+ the `summary` object's
+//               entries); optionally writes a point set of `points` points
+//   util.fail   fails with `message`
+//   util.crash  kills its own process (abort or segfault)
+// They accept inputs under any role (role "*"): a single stage name maps task by task, a
+// list fans in; the inputs only order the graph, and their keys enter the task key as usual.
+#include <cmath>
+#include <csignal>
+#include <cstdlib>
+#include <thread>
+
+#include "engine_stages.h"
+#include "mpdem/engine/cli.h"
+#include "mpdem/engine/error.h"
+
+namespace mpdem::engine {
+
+namespace {
+
+InputSpec AnyRole() {
+  InputSpec in;
+  in.role = "*";
+  in.required = false;
+  in.many = true;
+  in.doc = "any role name; a stage name maps task by task, a list fans in";
+  return in;
+}
+
+ParamSpec Param(std::string name, ParamType type, Json default_value, std::string unit, std::string doc) {
+  ParamSpec p;
+  p.name = std::move(name);
+  p.type = type;
+  p.default_value = std::move(default_value);
+  p.unit = std::move(unit);
+  p.doc = std::move(doc);
+  return p;
+}
+
+std::vector<std::int64_t> InputCount(const StageContext& ctx) {
+  std::int64_t n = 0;
+  for (const auto& [role, list] : ctx.inputs) n += static_cast<std::int64_t>(list.size());
+  return {n};
+}
+
+class SleepStage final : public StageKind {
+ public:
+  std::string name() const override { return "util.sleep"; }
+  int version() const override { return 1; }
+  std::string doc() const override {
+    return "Sleeps for `milliseconds` and returns {\"value\": value}; for engine tests and benchmarks.";
+  }
+  std::vector<ParamSpec> params() const override {
+    ParamSpec ms = Param("milliseconds", ParamType::kInteger, 0, "ms", "how long to sleep");
+    ms.minimum = 0.0;
+    ms.maximum = 3.6e6;
+    ParamSpec value = Param("value", ParamType::kAny, nullptr, "",
+                            "any JSON value, echoed in the summary (distinguishes tasks of a sweep)");
+    value.nullable = true;
+    ParamSpec summary = Param("summary", ParamType::kObject, Json::object(), "",
+                              "extra summary entries, merged in (e.g. \"parameters\" to test lock headlines)");
+    ParamSpec points = Param("points", ParamType::kInteger, 0, "1",
+                             "if > 0, write a point set of this many points (to test XDMF export)");
+    points.minimum = 0.0;
+    points.maximum = 1e7;
+    ParamSpec file = Param("file", ParamType::kFile, nullptr, "",
+                           "optional file; its content hash enters the key (to test file parameters)");
+    file.nullable = true;
+    return {ms, value, summary, points, file};
+  }
+  std::vector<InputSpec> inputs() const override { return {AnyRole()}; }
+  Json Run(StageContext& ctx) const override {
+    const auto ms = ctx.params.at("milliseconds").get<std::int64_t>();
+    if (ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(ms));
+    const std::vector<double> slept{static_cast<double>(ms) * 1e-3};
+    ctx.artifact.WriteDoubles("slept_s", slept);
+    ctx.artifact.WriteInts("input_count", InputCount(ctx));
+    if (const auto n = ctx.params.at("points").get<std::int64_t>(); n > 0) {
+      // Points on a helix with their index as a scalar field and the tangent as a vector.
+      std::vector<double> xyz, tangent, index;
+      for (std::int64_t i = 0; i < n; ++i) {
+        const double t = 0.1 * static_cast<double>(i);
+        xyz.insert(xyz.end(), {std::cos(t), std::sin(t), 0.01 * t});
+        tangent.insert(tangent.end(), {-std::sin(t), std::cos(t), 0.01});
+        index.push_back(static_cast<double>(i));
+      }
+      const auto un = static_cast<std::size_t>(n);
+      ctx.artifact.WriteDoubles("points/position_m", xyz, {un, 3});
+      ctx.artifact.WriteDoubles("points/tangent", tangent, {un, 3});
+      ctx.artifact.WriteDoubles("points/index", index, {un});
+      ctx.artifact.DeclarePointSet({"helix", "points/position_m", {"points/index", "points/tangent"}, 0.0});
+    }
+    Json summary = ctx.params.at("summary");
+    summary["value"] = ctx.params.at("value");
+    return summary;
+  }
+};
+
+class FailStage final : public StageKind {
+ public:
+  std::string name() const override { return "util.fail"; }
+  int version() const override { return 1; }
+  std::string doc() const override { return "Fails with `message` (a task error); for engine tests."; }
+  std::vector<ParamSpec> params() const override {
+    return {Param("message", ParamType::kString, "util.fail: failing on purpose", "",
+                  "the error message the task fails with")};
+  }
+  std::vector<InputSpec> inputs() const override { return {AnyRole()}; }
+  Json Run(StageContext& ctx) const override {
+    throw TaskError(ctx.params.at("message").get<std::string>());
+  }
+};
+
+class CrashStage final : public StageKind {
+ public:
+  std::string name() const override { return "util.crash"; }
+  int version() const override { return 1; }
+  std::string doc() const override {
+    return "Kills its own process (abort or segmentation fault); tests crash isolation.";
+  }
+  std::vector<ParamSpec> params() const override {
+    ParamSpec m = Param("mode", ParamType::kString, "abort", "", "abort: SIGABRT; segfault: SIGSEGV");
+    m.choices = {"abort", "segfault"};
+    return {m};
+  }
+  std::vector<InputSpec> inputs() const override { return {AnyRole()}; }
+  Json Run(StageContext& ctx) const override {
+    if (ctx.params.at("mode") == "segfault") std::raise(SIGSEGV);
+    std::abort();
+  }
+};
+
+}  // namespace
+
+void RegisterEngineStages(Registry& registry, BenchRegistry& benches) {
+  registry.Register(std::make_unique<SleepStage>());
+  registry.Register(std::make_unique<FailStage>());
+  registry.Register(std::make_unique<CrashStage>());
+  RegisterEngineBench(registry, benches);
+}
+
+}  // namespace mpdem::engine

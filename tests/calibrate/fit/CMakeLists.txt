@@ -1,0 +1,19 @@
+# Tests of the multipoint law, the curve import and the calibration (issue 4).
+add_executable(test_multipoint_law test_multipoint_law.cpp)
+# Ceres only for its header-only Jet type (autodiff Jacobians of the law).
+target_link_libraries(test_multipoint_law PRIVATE mpdem::calibrate Ceres::ceres GTest::gtest_main mpdem_warnings)
+gtest_discover_tests(test_multipoint_law)
+
+add_executable(test_fit test_csv_import.cpp test_fit.cpp test_fit_stage.cpp)
+target_link_libraries(test_fit PRIVATE mpdem::calibrate GTest::gtest_main mpdem_warnings)
+# The stage test publishes its input artifacts with the engine's PublishArtifact (engine-internal).
+target_include_directories(test_fit PRIVATE ${MPDEM_SOURCE_DIR}/engine/src)
+target_compile_definitions(test_fit PRIVATE MPDEM_SOURCE_DIR="${MPDEM_SOURCE_DIR}")
+gtest_discover_tests(test_fit DISCOVERY_TIMEOUT 60)
+
+# data/examples/plate_curves_example.csv is what this generator writes (its README says so):
+# the test regenerates it in memory and compares it value by value with the committed file.
+add_executable(make_example_curves make_example_curves.cpp)
+target_link_libraries(make_example_curves PRIVATE mpdem::calibrate mpdem_warnings)
+add_test(NAME fit.example_csv_is_regenerated
+         COMMAND make_example_curves --check ${MPDEM_SOURCE_DIR}/data/examples/plate_curves_example.csv)

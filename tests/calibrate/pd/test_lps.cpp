@@ -1,0 +1,239 @@
+// Closed forms of the linear peridynamic solid (DESIGN 3.2) and Mitchell plasticity (3.3) at
+// interior nodes of a cubic block: nodes at least 2 delta from every face.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <tuple>
+
+#include "mpdem/calibrate/pd/lps.h"
+
+namespace mpdem::calibrate::pd {
+namespace {
+
+constexpr double kE = 5e9, kNu = 0.4;
+constexpr double kK = kE / (3 * (1 - 2 * kNu)), kMu = kE / (2 * (1 + kNu));
+constexpr double kH = 1e-4;
+
+struct Block {
+  Grain grain;
+  std::vector<int> interior;
+};
+
+Block MakeBlock(Influence influence, bool partial_volume, int side = 15) {
+  std::vector<double> x, v;
+  for (int k = 0; k < side; ++k)
+    for (int j = 0; j < side; ++j)
+      for (int i = 0; i < side; ++i) {
+        x.insert(x.end(), {i * kH, j * kH, k * kH});
+        v.push_back(kH * kH * kH);
+      }
+  Block b{BuildFamilies(x, v, kH, 3 * kH, influence, partial_volume), {}};
+  const double lo = 6 * kH - 1e-12, hi = (side - 1 - 6) * kH + 1e-12;  // 2 delta inside
+  for (int n = 0; n < b.grain.nodes; ++n) {
+    bool in = true;
+    for (int c = 0; c < 3; ++c) in = in && b.grain.position_m[3 * n + c] >= lo && b.grain.position_m[3 * n + c] <= hi;
+    if (in) b.interior.push_back(n);
+  }
+  return b;
+}
+
+LpsMaterial Material(double yield = 0.0) {
+  LpsMaterial m;
+  m.bulk_modulus_Pa = kK;
+  m.shear_modulus_Pa = kMu;
+  m.yield_stress_Pa = yield;
+  m.repulsion = false;
+  return m;
+}
+
+// y = x + G x for a constant displacement gradient G (row-major 3x3).
+std::vector<double> Deform(const Grain& g, const std::array<double, 9>& grad) {
+  std::vector<double> y(g.position_m);
+  for (int n = 0; n < g.nodes; ++n)
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) y[3 * n + r] += grad[3 * r + c] * g.position_m[3 * n + c];
+  return y;
+}
+
+class LpsInfluence : public ::testing::TestWithParam<Influence> {};
+
+TEST_P(LpsInfluence, UniformDilationGivesThreeEpsilonAndBulkEnergy) {
+  Block b = MakeBlock(GetParam(), false);
+  const double eps = 1e-3;
+  LpsKernel kernel(b.grain, Material());
+  const auto y = Deform(b.grain, {eps, 0, 0, 0, eps, 0, 0, 0, eps});
+  std::vector<double> f(y.size()), w;
+  kernel.ComputeForce(y, f, 1);
+  kernel.Energies(y, 1, &w);
+  ASSERT_GT(b.interior.size(), 20u);
+  for (int n : b.interior) {
+    EXPECT_NEAR(kernel.theta()[n], 3 * eps, 1e-9 * eps);
+    EXPECT_NEAR(w[n], 4.5 * kK * eps * eps, 1e-6 * 4.5 * kK * eps * eps);
+    // Interior of a homogeneous deformation: zero net force density.
+    const double scale = kK * eps / kH;
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(f[3 * n + c], 0.0, 1e-8 * scale);
+  }
+}
+
+TEST_P(LpsInfluence, RigidMotionGivesZeroForceEverywhere) {
+  Block b = MakeBlock(GetParam(), false);
+  LpsKernel kernel(b.grain, Material());
+  // Finite rotation of 10 degrees about (1,2,3)/|.| plus a translation of 3 h.
+  const double th = 10.0 * 3.14159265358979 / 180, s = std::sin(th), c = std::cos(th);
+  const double ax[3] = {1 / std::sqrt(14.0), 2 / std::sqrt(14.0), 3 / std::sqrt(14.0)};
+  std::vector<double> y(b.grain.position_m);
+  for (int n = 0; n < b.grain.nodes; ++n) {
+    const double* p = &b.grain.position_m[3 * n];
+    const double dot = ax[0] * p[0] + ax[1] * p[1] + ax[2] * p[2];
+    const double cr[3] = {ax[1] * p[2] - ax[2] * p[1], ax[2] * p[0] - ax[0] * p[2], ax[0] * p[1] - ax[1] * p[0]};
+    for (int k = 0; k < 3; ++k) y[3 * n + k] = p[k] * c + cr[k] * s + ax[k] * dot * (1 - c) + 3 * kH;
+  }
+  std::vector<double> f(y.size());
+  kernel.ComputeForce(y, f, 1);
+  // Scale: the force density of a 1e-3 strain at a surface node.
+  const double scale = kK * 1e-3 / kH;
+  double worst = 0.0;
+  for (double v : f) worst = std::max(worst, std::abs(v));
+  EXPECT_LT(worst, 1e-6 * scale);
+  const LpsEnergies e = kernel.Energies(y, 1);
+  EXPECT_LT(e.strain_J, 1e-20);
+}
+
+// Simple shear u_x = gamma y: W = mu gamma^2 / 2 with partial volumes, and with the discrete
+// sums divided by the analytic weighted volume (DESIGN 3.2).
+TEST_P(LpsInfluence, SimpleShearGivesClassicalEnergy) {
+  const double gamma = 1e-3, classical = 0.5 * kMu * gamma * gamma;
+  {
+    Block b = MakeBlock(GetParam(), true);
+    LpsKernel kernel(b.grain, Material());
+    const auto y = Deform(b.grain, {0, gamma, 0, 0, 0, 0, 0, 0, 0});
+    std::vector<double> w;
+    kernel.Energies(y, 1, &w);
+    const double m_analytic = AnalyticWeightedVolume(GetParam(), b.grain.horizon_m);
+    for (int n : b.interior) {
+      EXPECT_NEAR(b.grain.weighted_volume[n] / m_analytic, 1.0, 0.03) << "partial-volume m";
+      EXPECT_NEAR(w[n] / classical, 1.0, 0.03) << "partial volumes, node " << n;
+    }
+  }
+  {
+    Block b = MakeBlock(GetParam(), false);
+    const double m_analytic = AnalyticWeightedVolume(GetParam(), b.grain.horizon_m);
+    const double m_discrete = b.grain.weighted_volume[b.interior[0]];
+    for (double& m : b.grain.weighted_volume) m = m_analytic;
+    LpsKernel kernel(b.grain, Material());
+    const auto y = Deform(b.grain, {0, gamma, 0, 0, 0, 0, 0, 0, 0});
+    std::vector<double> w;
+    kernel.Energies(y, 1, &w);
+    for (int n : b.interior) EXPECT_NEAR(w[n] / classical, 1.0, 0.06) << "analytic m, node " << n;
+    // Without either remedy the discrete m is larger than the analytic one.
+    EXPECT_GT(m_discrete / m_analytic, 1.05);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Omega, LpsInfluence, ::testing::Values(Influence::kOne, Influence::kInverseLength),
+                         [](const auto& info) { return ToString(info.param); });
+
+// Peridynamic stress of a homogeneous deformation at node n: sigma = sum_j t_ij (xi (x) xi)/|xi| V_j.
+std::array<double, 9> Stress(const Grain& g, const LpsKernel& kernel, const std::vector<double>& y, int n) {
+  const auto t = kernel.ForceState(n, y);
+  std::array<double, 9> s{};
+  for (std::int64_t b = g.offset[n]; b < g.offset[n + 1]; ++b) {
+    const int j = g.neighbor[b];
+    const double len = g.bond_length_m[b];
+    const double taper_v = g.bond_weight[b] / g.Omega(len);
+    double xi[3];
+    for (int c = 0; c < 3; ++c) xi[c] = g.position_m[3 * j + c] - g.position_m[3 * n + c];
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) s[3 * r + c] += t[b - g.offset[n]] * xi[r] * xi[c] / len * taper_v;
+  }
+  return s;
+}
+
+double VonMises(const std::array<double, 9>& s) {
+  const double p = (s[0] + s[4] + s[8]) / 3;
+  double j2 = 0;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      const double d = s[3 * r + c] - (r == c ? p : 0.0);
+      j2 += 0.5 * d * d;
+    }
+  return std::sqrt(3 * j2);
+}
+
+TEST(LpsPlasticity, BeyondYieldInteriorNodesSitOnTheYieldSurface) {
+  for (const Influence infl : {Influence::kOne, Influence::kInverseLength}) {
+    Block b = MakeBlock(infl, true);
+    const double yield = 190e6;
+    LpsKernel kernel(b.grain, Material(yield));
+    // Pure shear E_xy = gamma/2; elastic von Mises would be sqrt(3) mu gamma.
+    const double gamma_yield = yield / (std::sqrt(3.0) * kMu);
+    for (const double factor : {0.5, 3.0}) {
+      const double g = factor * gamma_yield;
+      const auto y = Deform(b.grain, {0, g / 2, 0, g / 2, 0, 0, 0, 0, 0});
+      std::vector<double> f(y.size());
+      kernel.ComputeForce(y, f, 1);
+      for (int n : b.interior) {
+        const double vm = VonMises(Stress(b.grain, kernel, y, n));
+        if (factor < 1)
+          EXPECT_NEAR(vm / (std::sqrt(3.0) * kMu * g), 1.0, 0.03) << "elastic, " << ToString(infl);
+        else
+          EXPECT_NEAR(vm / yield, 1.0, 0.03) << "plastic, " << ToString(infl) << " node " << n;
+      }
+    }
+    // Committing the plastic state dissipates energy; unloading to zero leaves a residual
+    // plastic extension, so the elastic energy there is not zero.
+    const double g = 3.0 * gamma_yield;
+    const auto y = Deform(b.grain, {0, g / 2, 0, g / 2, 0, 0, 0, 0, 0});
+    std::vector<double> f(y.size());
+    kernel.ComputeForce(y, f, 1);
+    EXPECT_GT(kernel.CommitPlastic(y, 1), 0.0);
+    kernel.ComputeForce(y, f, 1);
+    for (int n : b.interior) EXPECT_NEAR(VonMises(Stress(b.grain, kernel, y, n)) / yield, 1.0, 0.03);
+    EXPECT_GT(kernel.Energies(b.grain.position_m, 1).strain_J, 0.0);
+  }
+}
+
+TEST(LpsKernel, ForcesAreBitwiseIdenticalForAnyThreadCount) {
+  GrainOptions o;
+  o.nodes_across = 12;
+  o.lattice_perturbation = 0.1;
+  const Grain g = BuildGrain(o);
+  LpsKernel a(g, Material(190e6)), b(g, Material(190e6));
+  std::vector<double> y(g.position_m);
+  for (std::size_t k = 0; k < y.size(); ++k) y[k] *= 1.0 - 0.02 * std::sin(1e4 * y[k]);
+  std::vector<double> f1(y.size()), f2(y.size());
+  a.ComputeForce(y, f1, 1);
+  b.ComputeForce(y, f2, 2);
+  EXPECT_EQ(f1, f2);
+}
+
+TEST(Grain, ShellsFillTheSphereAndCubicMatchesLammps) {
+  GrainOptions o;
+  o.nodes_across = 16;
+  const Grain shells = BuildGrain(o);
+  double volume = 0.0, rmax = 0.0;
+  for (int n = 0; n < shells.nodes; ++n) {
+    volume += shells.volume_m3[n];
+    const double* p = &shells.position_m[3 * n];
+    rmax = std::max(rmax, std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]));
+  }
+  const double R = o.radius_m, h = 2 * R / o.nodes_across;
+  EXPECT_NEAR(volume, 4.0 / 3.0 * 3.14159265358979323846 * R * R * R, 1e-12 * R * R * R);
+  EXPECT_NEAR(rmax, R - h / 2, 1e-12 * R);
+  o.node_set = NodeSet::kCubic;
+  o.nodes_across = 20;
+  const Grain cubic = BuildGrain(o);
+  EXPECT_EQ(cubic.nodes, 4169);  // radius 10 spacings, the LAMMPS comparison lattice
+  // Families are symmetric and sorted.
+  for (int i = 0; i < cubic.nodes; ++i)
+    for (std::int64_t b = cubic.offset[i]; b < cubic.offset[i + 1]; ++b) {
+      if (b > cubic.offset[i]) EXPECT_LT(cubic.neighbor[b - 1], cubic.neighbor[b]);
+      const int j = cubic.neighbor[b];
+      EXPECT_TRUE(std::binary_search(cubic.neighbor.begin() + cubic.offset[j],
+                                     cubic.neighbor.begin() + cubic.offset[j + 1], i));
+    }
+  EXPECT_EQ(cubic.offset[1] - cubic.offset[0] <= 122, true);  // 122 = full family at delta = 3h
+}
+
+}  // namespace
+}  // namespace mpdem::calibrate::pd

@@ -1,0 +1,23 @@
+# Two concurrent runs of the same manifest compute each task exactly once and both succeed.
+source "$(dirname "$0")/lib.sh" "$@"
+cat > m.json <<'JSON'
+{"stages": {
+   "s":   {"kind": "util.sleep", "params": {"milliseconds": 250}, "sweep": {"value": [1, 2, 3, 4, 5, 6]}},
+   "all": {"kind": "util.sleep", "params": {"milliseconds": 100}, "inputs": {"in": ["s"]}}}}
+JSON
+"$MPDEM" run m.json -j 2 --json --lock one.lock.json > one.json 2> one.err &
+p1=$!
+"$MPDEM" run m.json -j 2 --json --lock two.lock.json > two.json 2> two.err &
+p2=$!
+s1=0; s2=0
+wait "$p1" || s1=$?
+wait "$p2" || s2=$?
+expect_eq 0 "$s1" "first run exit"
+expect_eq 0 "$s2" "second run exit"
+computed=$(( $(count computed one.json) + $(count computed two.json) ))
+expect_eq 7 "$computed" "tasks computed over both runs"
+expect_eq 7 "$(( $(count computed one.json) + $(count cached one.json) ))" "first run complete"
+expect_eq 7 "$(( $(count computed two.json) + $(count cached two.json) ))" "second run complete"
+expect_eq "$(jq -c '[.tasks[].key]' one.json)" "$(jq -c '[.tasks[].key]' two.json)" "same keys"
+expect_exit 0 "$MPDEM" verify
+pass "concurrent runs"

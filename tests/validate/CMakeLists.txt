@@ -1,0 +1,19 @@
+# Tests of the DEM die compaction and the comparison with reference data (issue 5).
+add_executable(validate_dem_tests
+  test_dem_kernel.cpp
+  test_compaction.cpp
+  test_compare.cpp)
+target_link_libraries(validate_dem_tests PRIVATE mpdem::validate GTest::gtest_main)
+target_compile_definitions(validate_dem_tests PRIVATE MPDEM_SOURCE_DIR="${MPDEM_SOURCE_DIR}")
+gtest_discover_tests(validate_dem_tests
+  TEST_FILTER "-*Slow*"
+  PROPERTIES TIMEOUT 300
+  DISCOVERY_TIMEOUT 60)
+# The full-size default compaction (2000 grains to 250 MPa and back): minutes.
+add_test(NAME validate_dem.SlowDefaultCompaction
+         COMMAND validate_dem_tests --gtest_filter=*Slow*)
+set_tests_properties(validate_dem.SlowDefaultCompaction PROPERTIES LABELS slow TIMEOUT 1800)
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/report/CMakeLists.txt)
+  add_subdirectory(report)
+endif()

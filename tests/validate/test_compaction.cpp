@@ -1,0 +1,189 @@
+// Die compaction: determinism across threads, quasi-static rate bound, monotone loading,
+// density kept after unloading; the stage run with an in-memory artifact.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "mpdem/engine/error.h"
+#include "mpdem/validate/compaction.h"
+#include "mpdem/validate/compare.h"
+#include "mpdem/validate/dem_stages.h"
+
+namespace mpdem::validate {
+namespace {
+
+using engine::Json;
+
+// Resolved params: the stage's defaults overlaid with `overrides` (what the engine does).
+Json Resolve(const engine::StageKind& kind, const Json& overrides) {
+  Json params = Json::object();
+  for (const auto& spec : kind.params()) params[spec.name] = spec.default_value;
+  for (auto it = overrides.begin(); it != overrides.end(); ++it) params[it.key()] = it.value();
+  return params;
+}
+
+struct StageRun {
+  engine::ArtifactWriter artifact;
+  Json summary;
+  std::vector<std::string> warnings;
+};
+
+std::unique_ptr<StageRun> RunStage(const engine::StageKind& kind, const Json& params, int threads,
+                                   const std::map<std::string, std::vector<engine::InputArtifact>>& inputs = {}) {
+  auto run = std::make_unique<StageRun>();
+  engine::Logger log([&](const std::string& level, const std::string& message) {
+    if (level == "warning") run->warnings.push_back(message);
+  });
+  engine::StageContext ctx{params, inputs, threads, "test-key", "test", log, run->artifact};
+  if (auto message = kind.Check(params)) throw UserError(*message);
+  run->summary = kind.Run(ctx);
+  return run;
+}
+
+// A small, fast compaction: 300 grains to 40 MPa and back.
+Json SmallCompaction() {
+  return Json{{"grains", 300},         {"max_axial_stress_Pa", 40e6}, {"output_every", 50},
+              {"snapshots", 4},        {"aspect_ratio", 0.8},         {"fill_fraction", 0.45},
+              {"ram_speed_m_per_s", 1.0}, {"inertial_number_target", 5e-3}};
+}
+
+TEST(DieCompaction, SameDataAtOneAndTwoThreads) {
+  auto kind = MakeDieCompactionStage();
+  const Json params = Resolve(*kind, SmallCompaction());
+  auto one = RunStage(*kind, params, 1);
+  auto two = RunStage(*kind, params, 2);
+  const auto& a = one->artifact.datasets();
+  const auto& b = two->artifact.datasets();
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [path, data] : a) {
+    ASSERT_TRUE(b.count(path)) << path;
+    const auto& other = b.at(path);
+    EXPECT_EQ(data.dims, other.dims) << path;
+    // Bitwise: NaN entries compare by their bits as the digest does.
+    ASSERT_EQ(data.f64.size(), other.f64.size()) << path;
+    EXPECT_EQ(0, std::memcmp(data.f64.data(), other.f64.data(), data.f64.size() * sizeof(double))) << path;
+    EXPECT_EQ(data.i64, other.i64) << path;
+  }
+  Json sa = one->summary, sb = two->summary;
+  sa.erase("ns_per_particle_step");  // a timing, the one thread-dependent entry
+  sb.erase("ns_per_particle_step");
+  EXPECT_EQ(sa, sb);
+  EXPECT_EQ(one->artifact.point_sets().size(), 4u);
+}
+
+TEST(DieCompaction, LoadingIsMonotoneAndUnloadingKeepsDensity) {
+  auto kind = MakeDieCompactionStage();
+  auto run = RunStage(*kind, Resolve(*kind, SmallCompaction()), 2);
+  const Json& s = run->summary;
+  EXPECT_GE(s["max_axial_stress_Pa"].get<double>(), 40e6);
+  const auto& data = run->artifact.datasets();
+  const auto& axial = data.at("axial_stress_Pa").f64;
+  const auto& density = data.at("relative_density").f64;
+  const auto& phase = data.at("phase").i64;
+  // Density at the first crossing of each stress level rises with the level, and the
+  // stress never falls well below its running maximum while the ram advances.
+  double running_max = 0.0, last_density = 0.0;
+  int level = 1;
+  for (std::size_t k = 0; k < axial.size() && phase[k] == 0; ++k) {
+    if (running_max > 2e6) EXPECT_GT(axial[k], 0.8 * running_max) << "row " << k;
+    running_max = std::max(running_max, axial[k]);
+    while (level <= 8 && axial[k] >= level * 5e6) {
+      EXPECT_GT(density[k], last_density) << "level " << level;
+      last_density = density[k];
+      ++level;
+    }
+  }
+  EXPECT_EQ(level, 9);
+  const double fill = s["fill_relative_density"].get<double>();
+  const double peak = s["max_relative_density"].get<double>();
+  const double final_density = s["final_relative_density"].get<double>();
+  EXPECT_GT(peak, fill + 0.1);
+  EXPECT_GT(final_density, fill);
+  EXPECT_LE(final_density, peak);
+  EXPECT_EQ(phase.back(), 1);
+  EXPECT_GT(s["max_contact_strain"].get<double>(), 0.0);
+  EXPECT_LT(s["max_inertial_number"].get<double>(), 2e-2);
+  EXPECT_GT(s["steps"].get<std::int64_t>(), 0);
+}
+
+// Halving the ram speed (constant speed) moves the density-stress curve by less than 0.015 in
+// relative density at 5..30 MPa: the run is quasi-static.
+TEST(DieCompaction, HalvingRamSpeedChangesTheCurveLittle) {
+  auto curve = [](double speed) {
+    dem::Packing p = dem::RandomLoosePacking(300, 5e-4, 0.0, 4.2e-3, 0.45, 5);
+    dem::Walls w;
+    w.cylinder_radius_m = p.die_radius_m;
+    w.ram_z_m = p.height_m;
+    dem::Options o;
+    o.mass_scaling = 100.0;
+    dem::System system(o, dem::LawSetup{}, w, p.x_m, p.y_m, p.z_m, p.radius_m);
+    dem::CompactionOptions co;
+    co.max_axial_stress_Pa = 30e6;
+    co.unload = false;
+    co.ram_speed_m_per_s = speed;
+    co.output_every = 20;
+    co.snapshots = 0;
+    return dem::RunCompaction(system, co, 2);
+  };
+  const auto fast = curve(0.4), slow = curve(0.2);
+  double worst = 0.0;
+  for (double stress = 5e6; stress <= 30e6; stress += 2.5e6) {
+    const auto a = InterpolateFirstCrossing(fast.axial_stress_Pa, fast.relative_density, stress);
+    const auto b = InterpolateFirstCrossing(slow.axial_stress_Pa, slow.relative_density, stress);
+    ASSERT_TRUE(a && b) << stress;
+    worst = std::max(worst, std::abs(*a - *b));
+  }
+  EXPECT_LT(worst, 0.015);
+  EXPECT_GT(worst, 0.0);  // two different runs, not the same numbers twice
+}
+
+TEST(DieCompaction, LawComesFromTheFitArtifactWhenGiven) {
+  auto kind = MakeDieCompactionStage();
+  Json params = Resolve(*kind, SmallCompaction());
+  params["max_axial_stress_Pa"] = 5e6;
+  params["unload"] = false;
+  engine::InputArtifact fit;
+  fit.kind = "calibrate.multipoint_fit";
+  fit.label = "fit";
+  fit.summary = Json{{"law", "variational"},
+                     {"parameters",
+                      {{"A", {{"value", 0.06}}}, {"p", {{"value", 0.2}}}, {"m", {{"value", 1.3}}},
+                       {"beta", {{"value", 0.01}}}, {"hertz_scale", {{"value", 1.0}}}}}};
+  auto run = RunStage(*kind, params, 1, {{"law", {fit}}});
+  EXPECT_EQ(run->summary["law"]["variant"], "variational");
+  EXPECT_EQ(run->summary["law"]["A"].get<double>(), 0.06);
+  EXPECT_EQ(run->summary["law"]["source"], "fit");
+  fit.summary["parameters"].erase("beta");
+  try {
+    RunStage(*kind, params, 1, {{"law", {fit}}});
+    FAIL() << "a fit summary without beta must fail";
+  } catch (const TaskError& e) {
+    EXPECT_NE(std::string(e.what()).find("summary.parameters.beta"), std::string::npos) << e.what();
+  }
+}
+
+TEST(DieCompaction, BadLawParametersNameTheField) {
+  auto kind = MakeDieCompactionStage();
+  Json params = Resolve(*kind, Json::object());
+  params["law_parameters"]["p"] = -1.0;
+  auto message = kind->Check(params);
+  ASSERT_TRUE(message.has_value());
+  EXPECT_EQ(message->rfind("law_parameters.p", 0), 0u) << *message;
+  params = Resolve(*kind, Json::object());
+  params["law_parameters"]["gamma"] = 1.0;
+  EXPECT_EQ(kind->Check(params)->rfind("law_parameters.gamma", 0), 0u);
+}
+
+// The default pipeline's compaction: 2000 grains to 250 MPa and back (minutes; label slow).
+TEST(DieCompaction, SlowDefaultCompaction) {
+  auto kind = MakeDieCompactionStage();
+  auto run = RunStage(*kind, Resolve(*kind, Json::object()), 2);
+  const Json& s = run->summary;
+  std::cout << s.dump(2) << "\n";
+  EXPECT_GE(s["max_axial_stress_Pa"].get<double>(), 250e6);
+  EXPECT_GT(s["final_relative_density"].get<double>(), s["fill_relative_density"].get<double>());
+}
+
+}  // namespace
+}  // namespace mpdem::validate

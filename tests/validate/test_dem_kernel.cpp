@@ -1,0 +1,214 @@
+// DEM kernel against the law (closed forms), invariants and the brute-force neighbour set.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "mpdem/calibrate/multipoint_law.h"
+#include "mpdem/engine/random.h"
+#include "mpdem/validate/dem.h"
+
+namespace mpdem::validate::dem {
+namespace {
+
+constexpr double kR = 5e-4;
+
+law::Grain GrainOf(const Options& o, double r) {
+  return law::Grain::FromElastic(r, o.youngs_modulus_Pa, o.poisson_ratio);
+}
+
+Walls NoWalls() {
+  Walls w;
+  w.cylinder = w.bottom = w.ram = false;
+  return w;
+}
+
+// Grain A sits on the bottom punch (strain e_wall) and carries grain B above it (strain e_ab).
+// A has two contacts, B one, so F_AB != F_BA; the force on B must be exactly
+// 1/2 (F_AB + F_BA) + Hertz from the law.
+void CheckTwoGrains(law::Variant variant) {
+  Options o;
+  LawSetup law;
+  law.variant = variant;
+  law.parameters.beta = 0.05;  // large enough that bulging matters
+  Walls w = NoWalls();
+  w.bottom = true;
+  const double e_wall = 0.03, e_ab = 0.05;
+  const double z_a = kR * (1.0 - e_wall);
+  const double z_b = z_a + 2.0 * kR * (1.0 - e_ab);
+  System system(o, law, w, {0.0, 0.0}, {0.0, 0.0}, {z_a, z_b}, {kR, kR});
+  system.ComputeForces(1);
+  // The strains exactly as the kernel forms them.
+  const double d = z_b - z_a;
+  const double eps_ab = (2.0 * kR - d) / (2.0 * kR);
+  const double eps_wall = (kR - (z_a - 0.0)) / kR;
+  const law::Grain g = GrainOf(o, kR);
+  const double strains_a[2] = {eps_ab, eps_wall};
+  const double strains_b[1] = {eps_ab};
+  const auto state_a = law::ComputeGrainState(law.parameters, g, strains_a, 2);
+  const auto state_b = law::ComputeGrainState(law.parameters, g, strains_b, 1);
+  const double f_ab = law::ContactForce(law.parameters, variant, state_a, eps_ab);
+  const double f_ba = law::ContactForce(law.parameters, variant, state_b, eps_ab);
+  ASSERT_NE(f_ab, f_ba);
+  const double expected = 0.5 * (f_ab + f_ba) + law::HertzForce(law.parameters.hertz_scale, g, eps_ab);
+  EXPECT_EQ(system.fz()[1], expected);
+  EXPECT_EQ(system.fx()[1], 0.0);
+  EXPECT_EQ(system.fy()[1], 0.0);
+  // A: the wall pushes it up with F_aA + Hertz, B pushes it down with the pair force.
+  const double f_wall = law::ContactForce(law.parameters, variant, state_a, eps_wall) +
+                        law::HertzForce(law.parameters.hertz_scale, g, eps_wall);
+  EXPECT_DOUBLE_EQ(system.fz()[0], f_wall - expected);
+  EXPECT_EQ(system.loads().bottom_force_N, f_wall);
+}
+
+TEST(DemKernel, TwoGrainsGiveHalfSumOfLawForcesPlusHertzSeed) { CheckTwoGrains(law::Variant::kSeed); }
+TEST(DemKernel, TwoGrainsGiveHalfSumOfLawForcesPlusHertzVariational) {
+  CheckTwoGrains(law::Variant::kVariational);
+}
+
+// One grain squeezed between bottom punch and ram is the law's two-plate case (uniaxial).
+TEST(DemKernel, GrainBetweenTwoWallsGivesPlateForce) {
+  Options o;
+  LawSetup law;
+  Walls w = NoWalls();
+  w.bottom = w.ram = true;
+  const double eps = 0.08;
+  w.bottom_z_m = -kR * (1.0 - eps);
+  w.ram_z_m = kR * (1.0 - eps);
+  System system(o, law, w, {0.0}, {0.0}, {0.0}, {kR});
+  system.ComputeForces(1);
+  const double e_bottom = (kR - (0.0 - w.bottom_z_m)) / kR, e_ram = (kR - (w.ram_z_m - 0.0)) / kR;
+  const double strains[2] = {e_bottom, e_ram};
+  double force[2];
+  law::PlateForces(law.parameters, law.variant, GrainOf(o, kR), true, strains, 2, force);
+  EXPECT_EQ(system.loads().ram_force_N, force[1]);
+  EXPECT_EQ(system.loads().bottom_force_N, force[0]);
+  EXPECT_GT(force[1], 0.0);
+  EXPECT_NEAR(system.fz()[0], 0.0, 1e-12 * force[1]);
+}
+
+// A dense random cloud with velocities, friction and damping: pair forces are equal and
+// opposite, so total linear momentum stays at its initial value (to rounding).
+TEST(DemKernel, MomentumIsConservedWithoutWalls) {
+  Random rng(7);
+  const int n = 300;
+  std::vector<double> x(n), y(n), z(n), r(n);
+  const double box = 7.0 * 2.0 * kR;  // ~0.45 solid fraction: many overlaps
+  for (int i = 0; i < n; ++i) {
+    x[i] = rng.Uniform(0, box);
+    y[i] = rng.Uniform(0, box);
+    z[i] = rng.Uniform(0, box);
+    r[i] = kR * rng.Uniform(0.9, 1.1);
+  }
+  Options o;
+  o.mass_scaling = 1.0;
+  System system(o, LawSetup{}, NoWalls(), x, y, z, r);
+  for (int i = 0; i < n; ++i) {
+    system.vx()[i] = rng.Uniform(-0.1, 0.1);
+    system.vy()[i] = rng.Uniform(-0.1, 0.1);
+    system.vz()[i] = rng.Uniform(-0.1, 0.1);
+  }
+  auto momentum = [&](int d) {
+    double p = 0.0, scale = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const double v = d == 0 ? system.vx()[i] : d == 1 ? system.vy()[i] : system.vz()[i];
+      p += system.Mass(i) * v;
+      scale += system.Mass(i) * std::abs(v);
+    }
+    return std::pair{p, scale};
+  };
+  std::array<double, 3> p0;
+  for (int d = 0; d < 3; ++d) p0[d] = momentum(d).first;
+  for (int s = 0; s < 300; ++s) system.Step(2);
+  EXPECT_GT(system.Measure().contacts, 100);
+  for (int d = 0; d < 3; ++d) {
+    const auto [p, scale] = momentum(d);
+    EXPECT_NEAR(p, p0[d], 1e-12 * scale) << "direction " << d;
+    EXPECT_GT(scale, 0.0);
+  }
+}
+
+// The linked-cell list holds exactly the pairs within the list cutoff, before and after
+// rebuilds; every touching or bulging pair is in it.
+TEST(DemKernel, CellListFindsTheBruteForcePairs) {
+  Packing p = RandomLoosePacking(500, kR, 0.3, 12.0 * kR, 0.4, 3);
+  Options o;
+  Walls w;
+  w.cylinder_radius_m = p.die_radius_m;
+  w.ram_z_m = p.height_m * 0.8;  // squeeze a little so grains move and lists rebuild
+  w.ram_velocity_m_per_s = -0.5;
+  System system(o, LawSetup{}, w, p.x_m, p.y_m, p.z_m, p.radius_m);
+  for (int round = 0; round < 3; ++round) {
+    const auto listed = system.ListedPairs();
+    const auto brute = system.BruteForcePairs(system.list_cutoff_margin_m());
+    EXPECT_EQ(listed, brute) << "round " << round;
+    const auto touching = system.BruteForcePairs(0.0);
+    EXPECT_TRUE(std::includes(listed.begin(), listed.end(), touching.begin(), touching.end()));
+    const auto rebuilds = system.rebuilds();
+    while (system.rebuilds() == rebuilds) system.Step(2);
+  }
+}
+
+TEST(DemKernel, RandomLoosePackingIsSeededAndOverlapFree) {
+  const Packing a = RandomLoosePacking(400, kR, 0.0, 10.0 * kR, 0.4, 11);
+  const Packing b = RandomLoosePacking(400, kR, 0.0, 10.0 * kR, 0.4, 11);
+  const Packing c = RandomLoosePacking(400, kR, 0.0, 10.0 * kR, 0.4, 12);
+  EXPECT_EQ(a.x_m, b.x_m);
+  EXPECT_EQ(a.z_m, b.z_m);
+  EXPECT_NE(a.x_m, c.x_m);
+  EXPECT_LT(a.max_overlap_strain, 1e-3);
+  for (int i = 0; i < 400; ++i) {
+    EXPECT_LE(std::hypot(a.x_m[i], a.y_m[i]), 10.0 * kR - kR + 1e-12);
+    EXPECT_GE(a.z_m[i], kR - 1e-12);
+    EXPECT_LE(a.z_m[i], a.height_m - kR + 1e-12);
+  }
+  const double volume = 400 * 4.0 / 3.0 * M_PI * kR * kR * kR;
+  EXPECT_NEAR(volume / (M_PI * 100.0 * kR * kR * a.height_m), 0.4, 1e-12);
+}
+
+// Memory of the maximum overlap: unloading follows the stiffer path and leaves a permanent
+// flattening eps_max (1 - 1/S); S = 1 is the virgin (elastic) law.
+TEST(DemKernel, UnloadingFollowsTheStifferPath) {
+  for (double s : {1.0, 10.0}) {
+    Options o;
+    o.unloading_stiffness_ratio = s;
+    Walls w = NoWalls();
+    w.bottom = w.ram = true;
+    w.bottom_z_m = -kR;
+    w.ram_z_m = kR * (1.0 - 0.1);
+    System system(o, LawSetup{}, w, {0.0}, {0.0}, {0.0}, {kR});
+    system.ComputeForces(1);
+    const double loaded = system.loads().ram_force_N;
+    w.ram_z_m = kR * (1.0 - 0.09);  // back off by strain 0.01
+    system.walls() = w;
+    system.ComputeForces(1);
+    const double unloaded = system.loads().ram_force_N;
+    // Virgin force at strain 0.09 and at the effective strain 0.1 - S * 0.01.
+    const double eps_eff = std::max(0.1 - s * 0.01, 0.09 - 0.1 * (1 - 1 / s));
+    const double strains[2] = {0.0, eps_eff};
+    double f[2];
+    law::PlateForces(LawSetup{}.parameters, law::Variant::kSeed, GrainOf(o, kR), true, strains, 2, f);
+    EXPECT_NEAR(unloaded, f[1], 1e-9 * loaded) << "S = " << s;
+    if (s > 1) {
+      EXPECT_LT(unloaded, 0.5 * loaded);
+      // Separated once the ram backs off by more than eps_max / S.
+      w.ram_z_m = kR * (1.0 - 0.1 + 0.0101);
+      system.walls() = w;
+      system.ComputeForces(1);
+      EXPECT_EQ(system.loads().ram_force_N, 0.0);
+    }
+  }
+}
+
+TEST(DemKernel, OptionsValidationNamesTheField) {
+  Options o;
+  o.poisson_ratio = 0.7;
+  ASSERT_TRUE(o.Validate().has_value());
+  EXPECT_EQ(o.Validate()->rfind("poisson_ratio", 0), 0u);
+  o = Options{};
+  o.unloading_stiffness_ratio = 0.5;
+  EXPECT_EQ(o.Validate()->rfind("unloading_stiffness_ratio", 0), 0u);
+}
+
+}  // namespace
+}  // namespace mpdem::validate::dem

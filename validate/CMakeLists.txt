@@ -1,0 +1,10 @@
+# mpdem::validate - DEM die compaction with the multipoint law, comparison with MCC data,
+# reports.
+file(GLOB_RECURSE VALIDATE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(mpdem_validate ${VALIDATE_SOURCES})
+add_library(mpdem::validate ALIAS mpdem_validate)
+target_include_directories(mpdem_validate PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                                          PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(mpdem_validate
+  PUBLIC mpdem::calibrate mpdem::engine Eigen3::Eigen OpenMP::OpenMP_CXX
+  PRIVATE CLI11::CLI11 mpdem_warnings)

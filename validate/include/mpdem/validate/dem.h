@@ -1,0 +1,206 @@
+// DEM kernel for bulk die compaction with the multipoint contact law (DESIGN.md section 6).
+//
+// Grains are spheres stored as a structure of arrays. Neighbours come from linked cells with
+// a Verlet skin (rebuilt when a grain has moved more than half the skin). Every step is a
+// gather in three passes, so results are bitwise identical for any thread count:
+//   pass 1 (per grain): contact strains -> law::ComputeGrainState (theta, tau, pressure), then
+//           F_ji = law::ContactForce for each of its contacts (kept per list entry);
+//   pass 2 (per grain): for every contact, F_n = 1/2 (F_ji + F_ij) + Hertz (grain-grain) or
+//           F_ai + Hertz (wall), normal damping, friction; each grain sums its own force and
+//           torque (pair quantities are evaluated in canonical order, lower index first, so
+//           both grains of a pair see the same numbers with opposite signs);
+//   pass 3 (per grain): symplectic Euler update of velocity, spin and position.
+// Wall totals are summed in fixed blocks of grains, then the blocks in order.
+//
+// Contact strain: eps = (R_i + R_j - r) / (R_i + R_j) for grains (= u/R of the law for equal
+// radii), eps = (R_i - d) / R_i for a wall at distance d from the centre.
+//
+// Contact memory (unloading, "unloading effects" of the talk). Each contact keeps the largest
+// strain it has reached, eps_max. Below it the law is evaluated at the effective strain
+//   eps_eff = max(eps_max - S (eps_max - eps), eps - eps_max (1 - 1/S)),
+// S = unloading_stiffness_ratio >= 1: the contact unloads along a path S times stiffer in
+// strain and keeps a permanent flattening eps_max (1 - 1/S) once separated; reloading follows
+// the same path back to eps_max, then the virgin curve. S = 1 switches the memory off.
+//
+// Friction: `coulomb` (Cundall & Strack, Geotechnique 29:47, 1979): a tangential spring s with
+// history, F_t = -k_t s, |F_t| <= mu F_n, k_t = 2(1-nu)/(2-nu) k_n (Mindlin's ratio), separate
+// grain-grain and grain-wall coefficients; `drag` (the talk's): F_t = -c_t v_t, which carries
+// no shear at rest.
+//
+// Time step: dt = C sqrt(m_i / K_i) minimised over grains, K_i = sum over contacts of the normal
+// stiffness estimate n F / (L max(eta, eta_floor)) (n = p + m(p+1) for the multipoint term,
+// 3/2 for Hertz, L = R_i + R_j or R_i): with p < 1 dF/deta is unbounded at eta -> 0, hence the
+// floor. dt may grow by at most 5% a step.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mpdem/calibrate/multipoint_law.h"
+
+namespace mpdem::validate::dem {
+
+enum class Friction { kCoulomb, kDrag };
+std::string ToString(Friction friction);
+std::optional<Friction> FrictionFromString(const std::string& name);
+
+struct LawSetup {
+  law::Parameters<double> parameters{0.056, 0.17, 1.33, 0.011, 1.0};
+  law::Variant variant = law::Variant::kSeed;
+};
+
+struct Options {
+  double youngs_modulus_Pa = 5e9;  // Avicel PH-102 grain (Zunker et al. 2025)
+  double poisson_ratio = 0.4;
+  double density_kg_per_m3 = 1560.0;
+  double normal_damping_ratio = 0.3;  // zeta: c_n = 2 zeta sqrt(m_eff k_n)
+  Friction friction = Friction::kCoulomb;
+  double friction_grain = 0.7;  // grain-grain Coulomb coefficient
+  double friction_wall = 0.1;   // grain-wall Coulomb coefficient
+  double drag_damping_ratio = 0.3;  // `drag`: c_t = 2 zeta_t sqrt(m_eff k_n)
+  double gravity_m_per_s2 = 0.0;     // along -z
+  double mass_scaling = 1.0;         // inertia multiplied by this (quasi-static runs)
+  double unloading_stiffness_ratio = 10.0;  // S of the contact memory
+  double time_step_safety = 0.5;            // C in dt = C sqrt(m/K) (Gershgorin bound: < 1.4)
+  double eta_floor = 1e-3;                  // floor of eta in the stiffness estimate
+  double skin_fraction = 0.1;               // Verlet skin / mean grain diameter
+
+  // Empty when valid; otherwise "field: value ... violates ...".
+  std::optional<std::string> Validate() const;
+};
+
+// Walls of the die. The cylinder axis is z through x = y = 0. The bottom punch is the plane
+// z = bottom_z_m (grains above it), the ram the plane z = ram_z_m (grains below it).
+struct Walls {
+  bool cylinder = true;
+  double cylinder_radius_m = 0.0;
+  bool bottom = true;
+  double bottom_z_m = 0.0;
+  bool ram = true;
+  double ram_z_m = 0.0;
+  double ram_velocity_m_per_s = 0.0;  // dz/dt of the ram (negative: loading)
+};
+
+enum WallIndex { kCylinder = 0, kBottom = 1, kRam = 2, kWalls = 3 };
+
+// Per-step totals over grains (fixed-order sums).
+struct WallLoads {
+  double ram_force_N = 0.0;       // normal force on the ram, positive in compression
+  double bottom_force_N = 0.0;    // normal force on the bottom punch
+  double cylinder_radial_force_N = 0.0;  // sum of radial normal forces on the die wall
+};
+
+struct Measures {
+  double kinetic_energy_J = 0.0;
+  double coordination = 0.0;      // contacts (eps_eff > 0 or force > 0) per grain, walls excluded
+  double mean_overlap = 0.0;      // mean contact strain over grain-grain contacts
+  double max_overlap = 0.0;       // largest contact strain (grain or wall)
+  std::int64_t contacts = 0;      // grain-grain contacts (pairs)
+  double max_speed_m_per_s = 0.0;
+};
+
+class System {
+ public:
+  System(Options options, LawSetup law, Walls walls, std::vector<double> x_m,
+         std::vector<double> y_m, std::vector<double> z_m, std::vector<double> radius_m);
+
+  // One time step with the adaptive dt; threads > 0.
+  void Step(int threads);
+  // Forces of the current configuration (dt = 0 for the history), without moving.
+  void ComputeForces(int threads);
+
+  int size() const { return static_cast<int>(x_.size()); }
+  double time_s() const { return time_s_; }
+  double dt_s() const { return dt_s_; }
+  std::int64_t steps() const { return steps_; }
+  std::int64_t rebuilds() const { return rebuilds_; }
+  const Options& options() const { return options_; }
+  const LawSetup& law() const { return law_; }
+  Walls& walls() { return walls_; }
+  const Walls& walls() const { return walls_; }
+  const WallLoads& loads() const { return loads_; }
+  double max_contact_strain() const { return max_contact_strain_; }  // over the whole run
+
+  const std::vector<double>& x() const { return x_; }
+  const std::vector<double>& y() const { return y_; }
+  const std::vector<double>& z() const { return z_; }
+  const std::vector<double>& radius() const { return radius_; }
+  const std::vector<double>& theta() const { return theta_; }
+  const std::vector<double>& tau() const { return tau_; }
+  const std::vector<double>& fx() const { return fx_; }
+  const std::vector<double>& fy() const { return fy_; }
+  const std::vector<double>& fz() const { return fz_; }
+  std::vector<double>& vx() { return vx_; }
+  std::vector<double>& vy() { return vy_; }
+  std::vector<double>& vz() { return vz_; }
+  double Mass(int i) const;  // scaled mass (kg)
+
+  // Serial, fixed order: kinetic energy, coordination, overlaps.
+  Measures Measure() const;
+  // Grain-grain pairs with eps > -reach (reach = beta * theta bound), brute force O(N^2);
+  // for tests of the cell list.
+  std::vector<std::pair<int, int>> BruteForcePairs(double cutoff_margin_m) const;
+  std::vector<std::pair<int, int>> ListedPairs() const;  // i < j, from the neighbour list
+  double list_cutoff_margin_m() const { return list_margin_m_; }
+  // Bytes held by the arrays of this system (grains, lists, history, cells).
+  std::size_t MemoryBytes() const;
+
+ private:
+  void BuildNeighbours(int threads);
+  bool NeedsRebuild() const;
+  void Pass1(int threads);
+  void Pass2(int threads, double dt_s);
+  double EffectiveStrain(double strain, float& strain_max, bool update) const;
+
+  Options options_;
+  LawSetup law_;
+  Walls walls_;
+  double bulk_modulus_Pa_ = 0.0;
+  double stiffness_exponent_ = 1.5;
+  // Grains.
+  std::vector<double> x_, y_, z_, vx_, vy_, vz_, wx_, wy_, wz_;
+  std::vector<double> fx_, fy_, fz_, tx_, ty_, tz_;
+  std::vector<double> radius_, inv_mass_, inv_inertia_;
+  std::vector<double> theta_, tau_, pressure_, sum_eta_p_;
+  std::vector<float> x0_, y0_, z0_;  // positions at the last neighbour build
+  // Wall history per grain: [grain * kWalls + wall].
+  std::vector<float> wall_strain_max_;
+  std::vector<float> wall_spring_;  // [grain * kWalls + wall] * 3
+  // Full neighbour list (CSR, j sorted) with per-entry history in canonical orientation.
+  std::vector<std::int64_t> offsets_;
+  std::vector<std::int32_t> neighbour_;
+  std::vector<std::int32_t> reverse_;  // entry of (j, i) in j's list, minus offsets_[j]
+  std::vector<double> own_force_N_;    // F_ji = ContactForce(state_i, eps) of pass 1
+  std::vector<float> strain_max_;
+  std::vector<float> spring_;  // 3 per entry
+  double list_margin_m_ = 0.0;  // reach + skin used at the last build
+  double list_reach_ = 0.0;     // strain reach used at the last build
+  double skin_m_ = 0.0;
+  double max_theta_ = 0.0;
+  double max_contact_strain_ = 0.0;
+  WallLoads loads_;
+  double time_s_ = 0.0;
+  double dt_s_ = 0.0;
+  double dt_max_s_ = 0.0;
+  double max_stiffness_ratio_ = 0.0;  // max_i K_i / m_i of the last force evaluation
+  std::int64_t steps_ = 0;
+  std::int64_t rebuilds_ = 0;
+};
+
+// Random loose packing in a cylinder: points placed at random (seeded, engine/random.h) in a
+// column of height H = N V s... / (fill pi R_die^2), overlaps then pushed apart iteratively.
+struct Packing {
+  std::vector<double> x_m, y_m, z_m, radius_m;
+  double die_radius_m = 0.0;
+  double height_m = 0.0;
+  double max_overlap_strain = 0.0;  // left after the push-apart iterations
+};
+// fill_fraction = N (4/3) pi R^3 / (pi R_die^2 H) (solid volume fraction of the column);
+// polydispersity: radii uniform in R (1 +- polydispersity).
+Packing RandomLoosePacking(int grains, double radius_m, double polydispersity, double die_radius_m,
+                           double fill_fraction, std::uint64_t seed);
+
+}  // namespace mpdem::validate::dem

@@ -1,0 +1,10 @@
+#pragma once
+
+#include "mpdem/engine/stage.h"
+
+namespace mpdem::validate {
+
+// Registers validate.die_compaction, validate.compare, report and `bench dem`.
+void RegisterValidateStages(engine::Registry& registry, engine::BenchRegistry& benches);
+
+}  // namespace mpdem::validate

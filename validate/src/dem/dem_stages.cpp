@@ -1,0 +1,629 @@
+// validate.die_compaction, validate.compare and `mpdem bench dem` (issue 5, DESIGN.md section 6).
+#include "mpdem/validate/dem_stages.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <limits>
+#include <sstream>
+
+#include "mpdem/engine/error.h"
+#include "mpdem/engine/random.h"
+#include "mpdem/validate/compaction.h"
+#include "mpdem/validate/compare.h"
+#include "stages.h"
+
+namespace mpdem::validate {
+namespace {
+
+using engine::InputSpec;
+using engine::Json;
+using engine::ParamSpec;
+using engine::ParamType;
+constexpr double kPi = 3.14159265358979323846;
+
+ParamSpec Number(std::string name, Json value, std::string unit, std::optional<double> lo,
+                 std::optional<double> hi, std::string doc, bool exclusive_lo = false) {
+  ParamSpec s;
+  s.name = std::move(name);
+  s.type = ParamType::kNumber;
+  s.default_value = std::move(value);
+  s.unit = std::move(unit);
+  s.minimum = lo;
+  s.maximum = hi;
+  s.exclusive_minimum = exclusive_lo;
+  s.doc = std::move(doc);
+  return s;
+}
+ParamSpec Integer(std::string name, std::int64_t value, std::optional<double> lo, std::string doc) {
+  ParamSpec s = Number(std::move(name), value, "1", lo, std::nullopt, std::move(doc));
+  s.type = ParamType::kInteger;
+  return s;
+}
+
+Json DefaultLawObject() {
+  return Json{{"variant", "seed"}, {"A", 0.056}, {"p", 0.17}, {"m", 1.33}, {"beta", 0.011}, {"hertz_scale", 1.0}};
+}
+
+std::optional<std::string> CheckLawObject(const Json& object) {
+  if (!object.is_object()) return "law_parameters: must be an object";
+  for (auto it = object.begin(); it != object.end(); ++it) {
+    const std::string& k = it.key();
+    if (k == "variant") {
+      if (!it->is_string() || !law::VariantFromString(it->get<std::string>()))
+        return "law_parameters.variant: must be \"seed\" or \"variational\"";
+    } else if (k == "A" || k == "p" || k == "m" || k == "beta" || k == "hertz_scale") {
+      if (!it->is_number()) return "law_parameters." + k + ": must be a number";
+    } else {
+      return "law_parameters." + k + ": unknown key (expected variant, A, p, m, beta, hertz_scale)";
+    }
+  }
+  for (const char* k : {"A", "p", "m", "beta"})
+    if (!object.contains(k)) return std::string("law_parameters.") + k + ": missing";
+  if (!(object["A"].get<double>() > 0)) return "law_parameters.A: must be > 0";
+  if (!(object["p"].get<double>() > 0)) return "law_parameters.p: must be > 0";
+  if (!(object["m"].get<double>() >= 0)) return "law_parameters.m: must be >= 0";
+  if (!(object["beta"].get<double>() >= 0)) return "law_parameters.beta: must be >= 0";
+  return std::nullopt;
+}
+
+// Fill fraction = N V / (pi R_die^2 H) with H = 2 aspect R_die  =>  R_die^3 = N V/(2 pi aspect fill).
+double DerivedDieRadius(int grains, double radius_m, double aspect_ratio, double fill_fraction) {
+  const double volume = grains * 4.0 / 3.0 * kPi * radius_m * radius_m * radius_m;
+  return std::cbrt(volume / (2.0 * kPi * aspect_ratio * fill_fraction));
+}
+
+class DieCompactionStage final : public engine::StageKind {
+ public:
+  std::string name() const override { return "validate.die_compaction"; }
+  int version() const override { return 1; }
+  std::string doc() const override {
+    return "DEM die compaction with the multipoint law: random loose packing in a cylindrical die, "
+           "ram loading to max_axial_stress_Pa and unloading; time series of stresses and density, "
+           "snapshots of grains.";
+  }
+  std::vector<ParamSpec> params() const override {
+    std::vector<ParamSpec> p;
+    p.push_back(Integer("grains", 2000, 1, "number of grains"));
+    p.push_back(Number("radius_m", 5e-4, "m", 0.0, std::nullopt, "mean grain radius", true));
+    p.push_back(Number("polydispersity", 0.0, "1", 0.0, 0.5, "radii uniform in R (1 +- polydispersity)"));
+    ParamSpec die = Number("die_radius_m", nullptr, "m", 0.0, std::nullopt,
+                           "die radius; null: derived from grains, fill_fraction and aspect_ratio", true);
+    die.nullable = true;
+    p.push_back(die);
+    p.push_back(Number("aspect_ratio", 1.0, "1", 0.0, std::nullopt,
+                       "loose column height / die diameter when die_radius_m is null", true));
+    p.push_back(Number("fill_fraction", 0.45, "1", 0.05, 0.55, "solid fraction of the loose column"));
+    p.push_back(Integer("seed", 1, 0, "random seed of the packing"));
+    p.push_back(Number("max_axial_stress_Pa", 250e6, "Pa", 0.0, std::nullopt, "target ram stress", true));
+    ParamSpec unload;
+    unload.name = "unload";
+    unload.type = ParamType::kBool;
+    unload.default_value = true;
+    unload.doc = "unload to zero ram force after the peak";
+    p.push_back(unload);
+    p.push_back(Number("ram_speed_m_per_s", 1.0, "m/s", 0.0, std::nullopt,
+                       "ram speed (constant), or the cap of the controlled speed", true));
+    p.push_back(Number("inertial_number_target", 2e-3, "1", 0.0, 0.1,
+                       "ram speed controlled to keep this inertial number (0: constant speed)"));
+    p.push_back(Number("min_speed_fraction", 0.1, "1", 0.0, 1.0,
+                       "floor of the controlled ram speed, fraction of ram_speed_m_per_s", true));
+    p.push_back(Number("normal_damping_ratio", 0.3, "1", 0.0, 2.0, "normal contact damping ratio"));
+    ParamSpec friction;
+    friction.name = "friction";
+    friction.type = ParamType::kString;
+    friction.default_value = "coulomb";
+    friction.choices = {"coulomb", "drag"};
+    friction.doc = "coulomb: Cundall-Strack spring with history; drag: -c_t v_t (the talk's)";
+    p.push_back(friction);
+    p.push_back(Number("friction_grain", 0.7, "1", 0.0, std::nullopt, "grain-grain Coulomb coefficient"));
+    p.push_back(Number("friction_wall", 0.1, "1", 0.0, std::nullopt, "grain-wall Coulomb coefficient"));
+    p.push_back(Number("drag_damping_ratio", 0.3, "1", 0.0, std::nullopt, "tangential drag ratio (friction = drag)"));
+    p.push_back(Number("gravity_m_per_s2", 0.0, "m/s^2", 0.0, std::nullopt, "gravity along -z"));
+    p.push_back(Number("mass_scaling", 100.0, "1", 1.0, std::nullopt, "inertia multiplier (quasi-static)"));
+    p.push_back(Number("unloading_stiffness_ratio", 10.0, "1", 1.0, std::nullopt,
+                       "S: contacts unload along a path S times stiffer (1: no memory)"));
+    p.push_back(Number("time_step_safety", 0.5, "1", 0.0, 1.0, "C in dt = C sqrt(m/K)", true));
+    p.push_back(Number("youngs_modulus_Pa", 5e9, "Pa", 0.0, std::nullopt, "grain Young's modulus", true));
+    p.push_back(Number("poisson_ratio", 0.4, "1", -1.0, 0.5, "grain Poisson ratio", true));
+    p.push_back(Number("density_kg_per_m3", 1560.0, "kg/m^3", 0.0, std::nullopt, "grain density", true));
+    p.push_back(Number("solid_fraction", 1.0, "1", 0.0, 1.0, "solid fraction of a grain", true));
+    p.push_back(Integer("output_every", 500, 1, "steps between time-series rows"));
+    p.push_back(Integer("snapshots", 3, 0, "0 none, 1 peak, 2 start+peak, >=3 start, loading..., peak, end"));
+    p.push_back(Integer("max_steps", 20000000, 1, "fail when the protocol needs more steps"));
+    ParamSpec law;
+    law.name = "law_parameters";
+    law.type = ParamType::kObject;
+    law.default_value = DefaultLawObject();
+    law.doc = "{variant, A, p, m, beta, hertz_scale}; used when the input `law` is absent";
+    p.push_back(law);
+    return p;
+  }
+  std::vector<InputSpec> inputs() const override {
+    InputSpec law;
+    law.role = "law";
+    law.required = false;
+    law.kinds = {"calibrate.multipoint_fit"};
+    law.doc = "fitted law parameters (summary.parameters, summary.law)";
+    return {law};
+  }
+  std::optional<std::string> Check(const Json& params) const override {
+    if (auto m = CheckLawObject(params.at("law_parameters"))) return m;
+    const int grains = params.at("grains").get<int>();
+    const double r = params.at("radius_m").get<double>();
+    const double r_max = r * (1.0 + params.at("polydispersity").get<double>());
+    if (!params.at("die_radius_m").is_null() && !(params.at("die_radius_m").get<double>() > 2.0 * r_max))
+      return "die_radius_m: must exceed one grain diameter (" + std::to_string(2.0 * r_max) + " m)";
+    (void)grains;
+    return std::nullopt;
+  }
+  Json Run(engine::StageContext& ctx) const override;
+};
+
+dem::Options OptionsFromParams(const Json& p) {
+  dem::Options o;
+  o.youngs_modulus_Pa = p.at("youngs_modulus_Pa").get<double>();
+  o.poisson_ratio = p.at("poisson_ratio").get<double>();
+  o.density_kg_per_m3 = p.at("density_kg_per_m3").get<double>();
+  o.normal_damping_ratio = p.at("normal_damping_ratio").get<double>();
+  o.friction = *dem::FrictionFromString(p.at("friction").get<std::string>());
+  o.friction_grain = p.at("friction_grain").get<double>();
+  o.friction_wall = p.at("friction_wall").get<double>();
+  o.drag_damping_ratio = p.at("drag_damping_ratio").get<double>();
+  o.gravity_m_per_s2 = p.at("gravity_m_per_s2").get<double>();
+  o.mass_scaling = p.at("mass_scaling").get<double>();
+  o.unloading_stiffness_ratio = p.at("unloading_stiffness_ratio").get<double>();
+  o.time_step_safety = p.at("time_step_safety").get<double>();
+  return o;
+}
+
+Json DieCompactionStage::Run(engine::StageContext& ctx) const {
+  const Json& p = ctx.params;
+  dem::LawSetup law;
+  const engine::InputArtifact* law_input = ctx.Input("law");
+  Json law_source;
+  if (law_input) {
+    law = LawFromFitSummary(law_input->summary, "input `law` (" + law_input->label + ")");
+    law_source = law_input->label;
+  } else {
+    law = LawFromObject(p.at("law_parameters"), "law_parameters");
+    law_source = "law_parameters";
+  }
+  const int grains = p.at("grains").get<int>();
+  const double radius = p.at("radius_m").get<double>();
+  const double fill = p.at("fill_fraction").get<double>();
+  const double die_radius = p.at("die_radius_m").is_null()
+                                ? DerivedDieRadius(grains, radius, p.at("aspect_ratio").get<double>(), fill)
+                                : p.at("die_radius_m").get<double>();
+  std::vector<std::string> warnings;
+  if (die_radius < 12.0 * 2.0 * radius * 0.5)
+    warnings.push_back("die is " + std::to_string(die_radius / radius) +
+                       " grain radii across its radius (< 6): wall layers lower the density");
+  dem::Packing packing = dem::RandomLoosePacking(grains, radius, p.at("polydispersity").get<double>(),
+                                                 die_radius, fill, p.at("seed").get<std::uint64_t>());
+  if (packing.max_overlap_strain > 1e-3)
+    warnings.push_back("initial packing keeps overlaps up to strain " + std::to_string(packing.max_overlap_strain));
+  dem::Walls walls;
+  walls.cylinder_radius_m = die_radius;
+  walls.bottom_z_m = 0.0;
+  walls.ram_z_m = packing.height_m;
+  dem::System system(OptionsFromParams(p), law, walls, packing.x_m, packing.y_m, packing.z_m, packing.radius_m);
+  dem::CompactionOptions co;
+  co.max_axial_stress_Pa = p.at("max_axial_stress_Pa").get<double>();
+  co.unload = p.at("unload").get<bool>();
+  co.ram_speed_m_per_s = p.at("ram_speed_m_per_s").get<double>();
+  co.inertial_number_target = p.at("inertial_number_target").get<double>();
+  co.min_speed_fraction = p.at("min_speed_fraction").get<double>();
+  co.solid_fraction = p.at("solid_fraction").get<double>();
+  co.output_every = p.at("output_every").get<int>();
+  co.snapshots = p.at("snapshots").get<int>();
+  co.max_steps = p.at("max_steps").get<std::int64_t>();
+  ctx.log.Info("die compaction: " + std::to_string(grains) + " grains, die radius " +
+               std::to_string(die_radius) + " m, column " + std::to_string(packing.height_m) + " m");
+  const auto start = std::chrono::steady_clock::now();
+  std::size_t last_logged = 0;
+  const dem::CompactionSeries s = dem::RunCompaction(system, co, ctx.threads, [&](const dem::CompactionSeries& c) {
+    if (c.time_s.size() >= last_logged + 200) {
+      last_logged = c.time_s.size();
+      std::ostringstream m;
+      m << "step " << system.steps() << " axial " << c.axial_stress_Pa.back() << " Pa, density "
+        << c.relative_density.back();
+      ctx.log.Info(m.str());
+    }
+  });
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  auto& a = ctx.artifact;
+  a.WriteDoubles("time_s", s.time_s);
+  a.WriteDoubles("ram_position_m", s.ram_position_m);
+  a.WriteDoubles("axial_stress_Pa", s.axial_stress_Pa);
+  a.WriteDoubles("bottom_stress_Pa", s.bottom_stress_Pa);
+  a.WriteDoubles("lateral_stress_Pa", s.lateral_stress_Pa);
+  a.WriteDoubles("relative_density", s.relative_density);
+  a.WriteDoubles("coordination", s.coordination);
+  a.WriteDoubles("mean_overlap", s.mean_overlap);
+  a.WriteDoubles("max_overlap", s.max_overlap);
+  a.WriteDoubles("kinetic_energy_J", s.kinetic_energy_J);
+  a.WriteDoubles("inertial_number", s.inertial_number);
+  a.WriteDoubles("time_step_s", s.time_step_s);
+  a.WriteInts("phase", s.phase);
+  a.SetAttribute("phase", "meaning", std::string("0 loading, 1 unloading"));
+  a.SetAttribute("inertial_number", "meaning",
+                 std::string("NaN while the mean stress is below 1e-3 of max_axial_stress_Pa"));
+  a.SetAttribute("kinetic_energy_J", "meaning", std::string("with the scaled masses (mass_scaling)"));
+  a.SetAttribute("", "die_radius_m", die_radius);
+  a.SetAttribute("", "initial_height_m", packing.height_m);
+  a.SetAttribute("", "mass_scaling", system.options().mass_scaling);
+  a.SetAttribute("", "law_variant", law::ToString(law.variant));
+  for (std::size_t k = 0; k < s.snapshots.size(); ++k) {
+    const dem::Snapshot& snap = s.snapshots[k];
+    const std::string g = "snapshots/" + std::to_string(k) + "_" + snap.label + "/";
+    const std::size_t n = snap.radius_m.size();
+    a.WriteDoubles(g + "position_m", snap.position_m, {n, 3});
+    a.WriteDoubles(g + "radius_m", snap.radius_m);
+    a.WriteDoubles(g + "theta", snap.theta);
+    a.WriteDoubles(g + "tau", snap.tau);
+    a.WriteDoubles(g + "force_N", snap.force_N, {n, 3});
+    a.SetAttribute(g + "position_m", "time_s", snap.time_s);
+    a.SetAttribute(g + "position_m", "axial_stress_Pa", snap.axial_stress_Pa);
+    engine::PointSet set;
+    set.name = "grains";
+    set.positions = g + "position_m";
+    set.fields = {g + "radius_m", g + "theta", g + "tau", g + "force_N"};
+    set.time = snap.time_s;
+    a.DeclarePointSet(set);
+  }
+  // The law was fitted on PD curves; beyond their strain range it extrapolates.
+  double fitted_strain_max = std::numeric_limits<double>::quiet_NaN();
+  if (law_input && law_input->summary.contains("strain_range") && law_input->summary["strain_range"].is_array() &&
+      law_input->summary["strain_range"].size() == 2)
+    fitted_strain_max = law_input->summary["strain_range"][1].get<double>();
+  if (!std::isnan(fitted_strain_max) && s.max_contact_strain > fitted_strain_max)
+    warnings.push_back("largest contact strain " + std::to_string(s.max_contact_strain) +
+                       " exceeds the fitted strain range (max " + std::to_string(fitted_strain_max) + ")");
+  else if (std::isnan(fitted_strain_max) && s.max_contact_strain > 0.3)
+    warnings.push_back("largest contact strain " + std::to_string(s.max_contact_strain) +
+                       " exceeds 0.3, beyond the PD curves the law is usually fitted on");
+  if (s.max_inertial_number > 1e-2)
+    warnings.push_back("max inertial number " + std::to_string(s.max_inertial_number) +
+                       " > 1e-2: not quasi-static; lower ram_speed_m_per_s or mass_scaling");
+  if (co.unload && s.final_relative_density < s.fill_relative_density)
+    warnings.push_back("relative density after unloading is below the fill density");
+  for (const auto& w : warnings) ctx.log.Warn(w);
+  Json summary;
+  summary["grains"] = grains;
+  summary["fill_relative_density"] = s.fill_relative_density;
+  summary["max_relative_density"] = s.max_relative_density;
+  summary["final_relative_density"] = s.final_relative_density;
+  summary["max_axial_stress_Pa"] = s.max_axial_stress_Pa;
+  summary["steps"] = s.steps;
+  summary["max_inertial_number"] = s.max_inertial_number;
+  summary["max_contact_strain"] = s.max_contact_strain;
+  summary["mass_scaling"] = system.options().mass_scaling;
+  summary["die_radius_m"] = die_radius;
+  summary["law"] = {{"source", law_source},
+                    {"variant", law::ToString(law.variant)},
+                    {"A", law.parameters.A},
+                    {"p", law.parameters.p},
+                    {"m", law.parameters.m},
+                    {"beta", law.parameters.beta},
+                    {"hertz_scale", law.parameters.hertz_scale}};
+  summary["ns_per_particle_step"] = seconds * 1e9 / (static_cast<double>(s.steps) * grains);
+  summary["warnings"] = warnings;
+  return summary;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+class CompareStage final : public engine::StageKind {
+ public:
+  std::string name() const override { return "validate.compare"; }
+  int version() const override { return 1; }
+  std::string doc() const override {
+    return "Compares a die compaction with reference data: density RMS/max error at the reference "
+           "stresses, Heckel yield pressure, lateral/axial stress ratio; pass/fail by thresholds.";
+  }
+  std::vector<ParamSpec> params() const override {
+    std::vector<ParamSpec> p;
+    ParamSpec ref;
+    ref.name = "reference";
+    ref.type = ParamType::kFile;
+    ref.default_value = "data/mcc/mcc_avicel_ph102_die_compaction.csv";
+    ref.doc = "reference CSV: axial_stress_Pa, relative_density[, radial_to_axial_ratio]";
+    p.push_back(ref);
+    p.push_back(Number("max_density_rms_error", 0.05, "1", 0.0, std::nullopt, "threshold"));
+    p.push_back(Number("max_density_error", 0.10, "1", 0.0, std::nullopt, "threshold"));
+    p.push_back(Number("max_heckel_relative_error", 0.5, "1", 0.0, std::nullopt, "threshold |P_y - P_y,ref|/P_y,ref"));
+    p.push_back(Number("max_stress_ratio_rms_error", 0.15, "1", 0.0, std::nullopt, "threshold"));
+    p.push_back(Number("heckel_min_stress_Pa", 40e6, "Pa", 0.0, std::nullopt, "linear part of the Heckel plot: from"));
+    p.push_back(Number("heckel_max_stress_Pa", 160e6, "Pa", 0.0, std::nullopt, "linear part of the Heckel plot: to"));
+    return p;
+  }
+  std::vector<InputSpec> inputs() const override {
+    InputSpec c;
+    c.role = "compaction";
+    c.kinds = {"validate.die_compaction"};
+    c.doc = "the simulated compaction";
+    return {c};
+  }
+  std::optional<std::string> Check(const Json& params) const override {
+    if (!(params.at("heckel_max_stress_Pa").get<double>() > params.at("heckel_min_stress_Pa").get<double>()))
+      return "heckel_max_stress_Pa: must exceed heckel_min_stress_Pa";
+    return std::nullopt;
+  }
+  Json Run(engine::StageContext& ctx) const override {
+    const engine::InputArtifact* input = ctx.Input("compaction");
+    if (!input) throw TaskError("validate.compare: input `compaction` is missing");
+    engine::ArtifactReader reader = input->Open();
+    std::vector<double> axial = reader.ReadDoubles("axial_stress_Pa");
+    std::vector<double> lateral = reader.ReadDoubles("lateral_stress_Pa");
+    std::vector<double> density = reader.ReadDoubles("relative_density");
+    std::vector<std::int64_t> phase = reader.ReadInts("phase");
+    return CompareWithReference(ctx.params, axial, lateral, density, phase, ctx.artifact);
+  }
+};
+
+double ParseNumberArg(const std::vector<std::string>& args, std::size_t& k, const std::string& name) {
+  if (k + 1 >= args.size()) throw UserError("bench dem: " + name + " needs a value");
+  const std::string v = args[++k];
+  std::size_t used = 0;
+  double x = 0;
+  try {
+    x = std::stod(v, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != v.size() || used == 0) throw UserError("bench dem: " + name + " '" + v + "' is not a number");
+  return x;
+}
+
+}  // namespace
+
+Json CompareWithReference(const Json& p, const std::vector<double>& axial_all,
+                        const std::vector<double>& lateral_all, const std::vector<double>& density_all,
+                        const std::vector<std::int64_t>& phase, engine::ArtifactWriter& artifact) {
+  const std::string file = p.at("reference").get<std::string>();
+  const ReferenceTable ref = ReadReferenceCsv(file);
+  const auto& ref_stress = ref.Column("axial_stress_Pa");
+  const auto& ref_density = ref.Column("relative_density");
+  // Loading branch only.
+  std::vector<double> axial, ratio, density;
+  for (std::size_t k = 0; k < axial_all.size(); ++k) {
+    if (phase[k] != 0) continue;
+    axial.push_back(axial_all[k]);
+    density.push_back(density_all[k]);
+    ratio.push_back(axial_all[k] > 0 ? lateral_all[k] / axial_all[k] : 0.0);
+  }
+  std::vector<double> sim_density(ref_stress.size(), std::numeric_limits<double>::quiet_NaN());
+  std::vector<double> sim_ratio(ref_stress.size(), std::numeric_limits<double>::quiet_NaN());
+  double sq = 0, max_err = 0, sq_ratio = 0;
+  int used = 0, used_ratio = 0;
+  const bool has_ratio = std::find(ref.columns.begin(), ref.columns.end(), "radial_to_axial_ratio") != ref.columns.end();
+  for (std::size_t r = 0; r < ref_stress.size(); ++r) {
+    const auto d = InterpolateFirstCrossing(axial, density, ref_stress[r]);
+    if (!d) continue;
+    sim_density[r] = *d;
+    const double err = *d - ref_density[r];
+    sq += err * err;
+    max_err = std::max(max_err, std::abs(err));
+    ++used;
+    if (has_ratio) {
+      const auto q = InterpolateFirstCrossing(axial, ratio, ref_stress[r]);
+      if (q) {
+        sim_ratio[r] = *q;
+        const double e = *q - ref.Column("radial_to_axial_ratio")[r];
+        sq_ratio += e * e;
+        ++used_ratio;
+      }
+    }
+  }
+  const double lo = p.at("heckel_min_stress_Pa").get<double>(), hi = p.at("heckel_max_stress_Pa").get<double>();
+  const auto heckel_sim = FitHeckel(axial, density, lo, hi);
+  const auto heckel_ref = FitHeckel(ref_stress, ref_density, lo, hi);
+  Json metrics, thresholds;
+  std::vector<std::string> notes;
+  auto number_or_null = [](std::optional<double> v) { return v ? Json(*v) : Json(nullptr); };
+  std::optional<double> rms, max_e, ratio_rms, heckel_err;
+  if (used > 0) {
+    rms = std::sqrt(sq / used);
+    max_e = max_err;
+  } else {
+    notes.push_back("no reference stress lies within the simulated loading curve");
+  }
+  if (used_ratio > 0) ratio_rms = std::sqrt(sq_ratio / used_ratio);
+  if (heckel_sim && heckel_ref)
+    heckel_err = std::abs(heckel_sim->yield_pressure_Pa - heckel_ref->yield_pressure_Pa) / heckel_ref->yield_pressure_Pa;
+  else
+    notes.push_back("Heckel fit needs >= 3 points with a positive slope in the stress window");
+  metrics["density_rms_error"] = number_or_null(rms);
+  metrics["density_max_error"] = number_or_null(max_e);
+  metrics["reference_points_used"] = used;
+  metrics["reference_points"] = ref_stress.size();
+  metrics["heckel_yield_pressure_Pa"] = heckel_sim ? Json(heckel_sim->yield_pressure_Pa) : Json(nullptr);
+  metrics["heckel_yield_pressure_reference_Pa"] = heckel_ref ? Json(heckel_ref->yield_pressure_Pa) : Json(nullptr);
+  metrics["heckel_relative_error"] = number_or_null(heckel_err);
+  metrics["stress_ratio_rms_error"] = number_or_null(ratio_rms);
+  thresholds["max_density_rms_error"] = p.at("max_density_rms_error");
+  thresholds["max_density_error"] = p.at("max_density_error");
+  thresholds["max_heckel_relative_error"] = p.at("max_heckel_relative_error");
+  thresholds["max_stress_ratio_rms_error"] = p.at("max_stress_ratio_rms_error");
+  // A metric that cannot be computed fails its check (nothing was shown to agree).
+  auto within = [](std::optional<double> v, const Json& t) { return v && *v <= t.get<double>(); };
+  Json checks;
+  checks["density_rms_error"] = within(rms, thresholds["max_density_rms_error"]);
+  checks["density_max_error"] = within(max_e, thresholds["max_density_error"]);
+  checks["heckel_relative_error"] = within(heckel_err, thresholds["max_heckel_relative_error"]);
+  checks["stress_ratio_rms_error"] = has_ratio ? Json(within(ratio_rms, thresholds["max_stress_ratio_rms_error"])) : Json(true);
+  bool pass = true;
+  for (auto& c : checks) pass = pass && c.get<bool>();
+  auto& a = artifact;
+  a.WriteDoubles("reference/axial_stress_Pa", ref_stress);
+  a.WriteDoubles("reference/relative_density", ref_density);
+  a.WriteDoubles("simulated/relative_density_at_reference", sim_density);
+  if (has_ratio) {
+    a.WriteDoubles("reference/radial_to_axial_ratio", ref.Column("radial_to_axial_ratio"));
+    a.WriteDoubles("simulated/stress_ratio_at_reference", sim_ratio);
+  }
+  std::vector<double> heckel_sim_y(axial.size());
+  for (std::size_t k = 0; k < axial.size(); ++k)
+    heckel_sim_y[k] = density[k] < 1.0 ? std::log(1.0 / (1.0 - density[k])) : std::numeric_limits<double>::quiet_NaN();
+  a.WriteDoubles("simulated/axial_stress_Pa", axial);
+  a.WriteDoubles("simulated/heckel_ln_1_over_porosity", heckel_sim_y);
+  std::string label;
+  for (const auto& c : ref.comments) label += (label.empty() ? "" : "\n") + c;
+  a.SetAttribute("", "reference_label", label);
+  Json summary;
+  summary["metrics"] = metrics;
+  summary["thresholds"] = thresholds;
+  summary["checks"] = checks;
+  summary["pass"] = pass;
+  summary["reference"] = std::filesystem::path(file).filename().string();
+  summary["reference_label"] = ref.comments.size() > 1 ? ref.comments[1] : (ref.comments.empty() ? "" : ref.comments[0]);
+  summary["notes"] = notes;
+  return summary;
+}
+
+dem::LawSetup LawFromObject(const Json& object, const std::string& where) {
+  if (auto m = CheckLawObject(object)) throw UserError(where + ": " + *m);
+  dem::LawSetup law;
+  law.variant = law::VariantFromString(object.value("variant", std::string("seed"))).value();
+  law.parameters.A = object["A"].get<double>();
+  law.parameters.p = object["p"].get<double>();
+  law.parameters.m = object["m"].get<double>();
+  law.parameters.beta = object["beta"].get<double>();
+  law.parameters.hertz_scale = object.value("hertz_scale", 1.0);
+  return law;
+}
+
+dem::LawSetup LawFromFitSummary(const Json& summary, const std::string& where) {
+  if (!summary.contains("parameters") || !summary["parameters"].is_object())
+    throw TaskError(where + ": summary has no \"parameters\" object");
+  dem::LawSetup law;
+  auto value = [&](const char* name, double fallback, bool required) {
+    const Json& ps = summary["parameters"];
+    if (!ps.contains(name)) {
+      if (required) throw TaskError(where + ": summary.parameters." + name + " is missing");
+      return fallback;
+    }
+    const Json& entry = ps[name];
+    if (!entry.is_object() || !entry.contains("value") || !entry["value"].is_number())
+      throw TaskError(where + ": summary.parameters." + name + ".value is not a number");
+    return entry["value"].get<double>();
+  };
+  law.parameters.A = value("A", 0, true);
+  law.parameters.p = value("p", 0, true);
+  law.parameters.m = value("m", 0, true);
+  law.parameters.beta = value("beta", 0, true);
+  law.parameters.hertz_scale = value("hertz_scale", 1.0, false);
+  if (summary.contains("law")) {
+    if (!summary["law"].is_string() || !law::VariantFromString(summary["law"].get<std::string>()))
+      throw TaskError(where + ": summary.law must be \"seed\" or \"variational\"");
+    law.variant = *law::VariantFromString(summary["law"].get<std::string>());
+  }
+  if (!(law.parameters.A > 0 && law.parameters.p > 0 && law.parameters.m >= 0 && law.parameters.beta >= 0))
+    throw TaskError(where + ": fitted parameters out of range (A > 0, p > 0, m >= 0, beta >= 0)");
+  return law;
+}
+
+std::unique_ptr<engine::StageKind> MakeDieCompactionStage() { return std::make_unique<DieCompactionStage>(); }
+std::unique_ptr<engine::StageKind> MakeCompareStage() { return std::make_unique<CompareStage>(); }
+
+BenchPacking DenseBenchPacking(int grains, double radius_m) {
+  // Cylinder of about equal height and diameter holding `grains` lattice sites.
+  const double a = 0.98 * 2.0 * radius_m;
+  const double site_volume = a * a * a;
+  const double die_radius = std::cbrt(grains * site_volume / (2.0 * kPi)) + a;
+  const int across = static_cast<int>(2.0 * die_radius / a) + 1;
+  BenchPacking b;
+  Random rng(12345, 0x42454E43);
+  const double rho_max = die_radius - radius_m * 0.99;
+  for (int k = 0; static_cast<int>(b.x_m.size()) < grains; ++k)
+    for (int j = 0; j < across && static_cast<int>(b.x_m.size()) < grains; ++j)
+      for (int i = 0; i < across && static_cast<int>(b.x_m.size()) < grains; ++i) {
+        const double x = (i - 0.5 * (across - 1)) * a, y = (j - 0.5 * (across - 1)) * a;
+        if (std::sqrt(x * x + y * y) > rho_max) continue;
+        b.x_m.push_back(x + rng.Uniform(-1, 1) * 0.002 * radius_m);
+        b.y_m.push_back(y + rng.Uniform(-1, 1) * 0.002 * radius_m);
+        b.z_m.push_back(radius_m * 0.99 + k * a + rng.Uniform(-1, 1) * 0.002 * radius_m);
+        b.radius_m.push_back(radius_m);
+      }
+  double z_top = 0.0;
+  for (double z : b.z_m) z_top = std::max(z_top, z);
+  b.walls.cylinder_radius_m = die_radius;
+  b.walls.bottom_z_m = 0.0;
+  b.walls.ram_z_m = z_top + 0.99 * radius_m;
+  return b;
+}
+
+int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
+  int grains = 10000, steps = 200, threads = 1;
+  bool json = false;
+  std::string lammps_file;
+  try {
+    for (std::size_t k = 0; k < args.size(); ++k) {
+      if (args[k] == "--grains") grains = static_cast<int>(ParseNumberArg(args, k, "--grains"));
+      else if (args[k] == "--steps") steps = static_cast<int>(ParseNumberArg(args, k, "--steps"));
+      else if (args[k] == "--threads") threads = static_cast<int>(ParseNumberArg(args, k, "--threads"));
+      else if (args[k] == "--json") json = true;
+      else if (args[k] == "--write-lammps" && k + 1 < args.size()) lammps_file = args[++k];
+      else throw UserError("bench dem: unknown argument '" + args[k] +
+                           "' (--grains N --steps S --threads T --json --write-lammps FILE)");
+    }
+    if (grains < 1 || steps < 1 || threads < 1) throw UserError("bench dem: grains, steps, threads must be >= 1");
+  } catch (const UserError& e) {
+    out << e.what() << "\n";
+    return 2;
+  }
+  const double radius = 5e-4;
+  BenchPacking b = DenseBenchPacking(grains, radius);
+  if (!lammps_file.empty()) {
+    std::ofstream f(lammps_file);
+    f << std::setprecision(17) << "mpdem bench dem packing: " << grains << " grains, R = " << radius << " m\n\n"
+      << grains << " atoms\n1 atom types\n\n"
+      << -b.walls.cylinder_radius_m - radius << " " << b.walls.cylinder_radius_m + radius << " xlo xhi\n"
+      << -b.walls.cylinder_radius_m - radius << " " << b.walls.cylinder_radius_m + radius << " ylo yhi\n"
+      << -radius << " " << b.walls.ram_z_m + radius << " zlo zhi\n\nAtoms # sphere\n\n";
+    for (int i = 0; i < grains; ++i)
+      f << i + 1 << " 1 " << 2.0 * b.radius_m[i] << " 1560 " << b.x_m[i] << " " << b.y_m[i] << " " << b.z_m[i] << "\n";
+  }
+  dem::Options options;
+  dem::System system(options, dem::LawSetup{}, b.walls, b.x_m, b.y_m, b.z_m, b.radius_m);
+  system.Step(threads);  // warm-up: lists built, pages touched
+  const auto start = std::chrono::steady_clock::now();
+  for (int s = 0; s < steps; ++s) system.Step(threads);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const dem::Measures m = system.Measure();
+  const double ns = seconds * 1e9 / (static_cast<double>(steps) * grains);
+  const std::int64_t rss = engine::PeakRssBytes();
+  if (json) {
+    Json j{{"grains", grains},
+           {"contacts", m.contacts},
+           {"coordination", m.coordination},
+           {"steps", steps},
+           {"threads", threads},
+           {"ns_per_particle_step", ns},
+           {"peak_rss_bytes", rss},
+           {"array_bytes_per_grain", static_cast<double>(system.MemoryBytes()) / grains},
+           {"neighbour_rebuilds", system.rebuilds() - 1},
+           {"die_radius_m", b.walls.cylinder_radius_m},
+           {"ram_z_m", b.walls.ram_z_m}};
+    out << j.dump() << "\n";
+  } else {
+    out << "dem: " << grains << " grains, " << m.contacts << " contacts (coordination " << m.coordination
+        << "), " << steps << " steps, " << threads << " threads: " << ns << " ns per particle-step, peak RSS "
+        << rss << " bytes (" << static_cast<double>(system.MemoryBytes()) / grains << " array bytes per grain)\n";
+  }
+  return 0;
+}
+
+void RegisterDemStages(engine::Registry& registry, engine::BenchRegistry& benches) {
+  registry.Register(MakeDieCompactionStage());
+  registry.Register(MakeCompareStage());
+  benches.Register({"dem", "DEM kernel on a dense packing: --grains N --steps S --threads T [--json] [--write-lammps FILE]",
+                    RunDemBench});
+}
+
+}  // namespace mpdem::validate
