@@ -348,7 +348,7 @@ struct ArtifactReader::Impl {
   }
   std::string ReadScalarString(const std::string& dataset) const {
     H5::DataSet ds = Open(dataset);
-    H5::StrType type(H5::PredType::C_S1, H5T_VARIABLE);
+    const H5::StrType type = ds.getStrType();
     char* p = nullptr;
     ds.read(&p, type);
     std::string s = p ? p : "";
@@ -453,7 +453,8 @@ std::vector<std::string> ArtifactReader::ReadStrings(const std::string& path) co
     impl_->Fail("dataset '" + path + "' is " + ClassName(ds.getTypeClass()) + ", not string");
   const auto n = Product(Dims(ds));
   std::vector<char*> ptrs(n, nullptr);
-  H5::StrType type(H5::PredType::C_S1, H5T_VARIABLE);
+  const H5::StrType type = ds.getStrType();
+  if (!type.isVariableStr()) impl_->Fail("dataset '" + path + "' is not a variable-length string array");
   std::vector<std::string> out;
   if (n == 0) return out;
   ds.read(ptrs.data(), type);

@@ -2,6 +2,7 @@
 
 #include <mpi.h>
 #include <sched.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -226,6 +227,11 @@ MpiSession::~MpiSession() {
 
 int RunMpiWorker(MpiSession& session, const Registry& registry) {
   MPDEM_ASSERT(session.is_worker(), "RunMpiWorker called on rank 0");
+  // Open MPI installs handlers for fatal signals that print a backtrace and notify the
+  // runtime. The forked task children inherit them, so a crashing task would report to
+  // PMIx as if this rank failed: restore the defaults (the child then just dies, and its
+  // signal is the task's error).
+  for (int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT}) signal(sig, SIG_DFL);
   std::optional<TaskJob> current;  // the job being computed
   long current_seq = -1;
   // Settings arrive with kHello; until then rank 0 is planning and silence is normal.

@@ -1,4 +1,5 @@
 // RunTaskJob: what a worker does with one task, wherever it runs.
+#include <H5Cpp.h>
 #include <omp.h>
 #include <sys/resource.h>
 #include <unistd.h>
@@ -73,6 +74,9 @@ TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log) {
   } catch (const std::exception& e) {
     out.ok = false;
     out.error = e.what();
+  } catch (const H5::Exception& e) {
+    out.ok = false;
+    out.error = "HDF5 error in " + e.getFuncName() + ": " + e.getDetailMsg();
   } catch (...) {
     out.ok = false;
     out.error = "unknown exception";

@@ -18,7 +18,8 @@ start=$(date +%s)
 expect_exit 1 "$MPDEM" run m.json -j 2 --task-timeout 1.5 --json
 [ $(( $(date +%s) - start )) -lt 15 ] || fail "the timeout did not stop the slow task"
 jq . out > /dev/null || fail "stdout is not one JSON object"
-st() { jq -r ".tasks[] | select(.stage == \"$1\") | .$2" out; }
+cp out run.json
+st() { jq -r ".tasks[] | select(.stage == \"$1\") | .$2" run.json; }
 expect_eq failed "$(jq -r .status out)" "run status"
 for s in ok1 ok2; do expect_eq computed "$(st $s status)" "$s"; done
 for s in abort segv slow fail; do expect_eq failed "$(st $s status)" "$s"; done
@@ -38,6 +39,7 @@ done
 expect_exit 0 "$MPDEM" verify
 # Failed tasks are never reused: the rerun tries them again (and they fail again).
 expect_exit 1 "$MPDEM" run m.json -j 2 --task-timeout 0.5 --json
+cp out run.json
 expect_eq failed "$(st abort status)" "abort rerun"
 expect_eq cached "$(st ok1 status)" "ok1 rerun"
 pass "crash and timeout isolation"

@@ -31,7 +31,7 @@ TEST(GoldenKeys, SingleTaskDocumentAndKey) {
   EXPECT_EQ(p.tasks[0].key_document,
             R"({"inputs":{},"kind":"util.sleep","params":{"file":null,"milliseconds":5,"points":0,"summary":{},"value":"x"},"version":1})");
   EXPECT_EQ(p.tasks[0].key, Sha256Hex(p.tasks[0].key_document));
-  EXPECT_EQ(p.tasks[0].key, "GOLDEN_SINGLE");
+  EXPECT_EQ(p.tasks[0].key, "0e0a7403235df253a15f01447e0e33d1cfcc82eb312d76b736740e0c7edacd53");
 }
 
 TEST(GoldenKeys, ChainWithFanIn) {
@@ -39,9 +39,9 @@ TEST(GoldenKeys, ChainWithFanIn) {
       "a": {"kind": "util.sleep", "sweep": {"value": [1, 2.5]}},
       "b": {"kind": "util.sleep", "params": {"value": {"n": 1e3}}, "inputs": {"in": ["a"]}}}})");
   ASSERT_EQ(keys.size(), 3u);
-  EXPECT_EQ(keys[0], "GOLDEN_A1");
-  EXPECT_EQ(keys[1], "GOLDEN_A2");
-  EXPECT_EQ(keys[2], "GOLDEN_B");
+  EXPECT_EQ(keys[0], "14ab4e22dbe48960fd646bb76478631ed5e292f42d211c48db14948dcb55b913");
+  EXPECT_EQ(keys[1], "6cdb02712cee47e44420394578b7f55e00644cb70d1957d10e1f31998691cb94");
+  EXPECT_EQ(keys[2], "54bc64769d719afc5922abc1e4b925556ee2c90f6d2cd830a619d5010fedfd79");
 }
 
 TEST(Keys, InvariantToSpellingOrderAndWhitespace) {

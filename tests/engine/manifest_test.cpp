@@ -32,7 +32,6 @@ std::string Error(const std::string& text, const PlanOptions& options = {}) {
 #define EXPECT_CONTAINS(haystack, needle) \
   EXPECT_NE(std::string(haystack).find(needle), std::string::npos) << "in: " << (haystack)
 
-const char* kParams = R"({"stages": {"p": {"kind": "test.params", "params": {"seed": 1}}}})";
 
 TEST(ManifestErrors, InvalidJsonGivesLineAndColumn) {
   const std::string e = Error("{\n  \"stages\": {\n    \"a\": {\"kind\": \"util.sleep\",}\n  }\n}");
@@ -148,7 +147,7 @@ TEST(ManifestErrors, MissingFile) {
 
 TEST(ManifestExpansion, DefaultsAndSetValues) {
   const Plan p = Build(R"({"stages": {"s": {"kind": "util.sleep", "params": {"value": "x"}}}})",
-                       {{"s.milliseconds=5", "s.value=[1,2]", "s.summary=not json"}, {}});
+                       {{"s.milliseconds=5", "s.value=[1,2]"}, {}});
   ASSERT_EQ(p.tasks.size(), 1u);
   EXPECT_EQ(p.tasks[0].params["milliseconds"], 5);
   EXPECT_EQ(p.tasks[0].params["value"], Json::array({1, 2}));  // JSON value

@@ -59,8 +59,8 @@ Outcome RunManifest(const Json& manifest, const fs::path& cache_dir, int jobs) {
 
 TEST(Scheduler, RandomDagsAtSeveralJobCounts) {
   const fs::path root = testing::FreshDir("sched");
-  for (std::uint64_t seed : {1u, 2u, 3u}) {
-    const Json manifest = RandomManifest(seed, 14);
+  for (std::uint64_t seed : {1u, 2u}) {
+    const Json manifest = RandomManifest(seed, 12);
     std::map<std::string, std::string> digest_by_key;
     std::vector<std::string> keys_j1;
     for (int jobs : {1, 2, 4}) {

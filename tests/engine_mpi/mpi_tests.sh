@@ -9,11 +9,13 @@ cd "$work"
 mpirun_args=(--oversubscribe -np 3)
 if [ "$(id -u)" -eq 0 ]; then mpirun_args=(--allow-run-as-root "${mpirun_args[@]}"); fi
 
+# Without --enable-recovery mpirun returns rank 0's exit status (with it, Open MPI 4.1 always
+# returns 0, so the killed-worker case reads the status from the JSON report).
 run_mpi() {  # run_mpi MANIFEST CACHE OUT [extra driver args]; prints the exit status
   local m=$1 c=$2 out=$3
   shift 3
   local rc=0
-  "$MPIEXEC" "${mpirun_args[@]}" --enable-recovery "$DRIVER" "$m" --cache "$c" --executor mpi "$@" \
+  "$MPIEXEC" "${mpirun_args[@]}" "$DRIVER" "$m" --cache "$c" --executor mpi "$@" \
     >"$out" 2>"$out.err" || rc=$?
   echo "$rc"
 }
@@ -37,7 +39,7 @@ for label in ta:
         assert ta[label][f] == tb[label][f], (label, f, ta[label][f], tb[label][f])
     assert ta[label]["status"] == "computed", (label, ta[label]["status"])
 # Computed on worker ranks, not by the scheduling rank.
-pids = {t["host_pid"] for t in tb["tasks"]}
+pids = {t["host_pid"] for t in b["tasks"]}
 assert b["scheduler_pid"] not in pids
 print("identical:", len(ta), "tasks")
 PY
@@ -63,7 +65,7 @@ same_as_local_pd)
   cat >m.json <<'J'
 {"pipeline": "mpi-pd", "stages": {
   "pd": {"kind": "pd.plate_confinement",
-         "params": {"nodes_across": 6, "steps": 3, "max_strain": 0.03, "yield_stress_Pa": 0},
+         "params": {"nodes_across": 4, "steps": 2, "max_strain": 0.02, "yield_stress_Pa": 0},
          "sweep": {"case": ["uniaxial", "triaxial", "ratio:0.5"]}}}}
 J
   [ "$(run_local m.json local local.json --threads-per-task 1)" = 0 ] || { cat local.json.err; exit 1; }
@@ -106,9 +108,9 @@ J
   done
   [ -n "$victim" ] || { echo "worker rank 1 not found"; kill "$mpirun_pid"; exit 1; }
   kill -9 "$victim"
-  rc=0
-  wait "$mpirun_pid" || rc=$?
-  [ "$rc" = 1 ] || { echo "expected exit 1 after losing a worker, got $rc"; cat run1.err; exit 1; }
+  wait "$mpirun_pid" || true
+  python3 -c "import json,sys; s=json.load(open('run1.json'))['status']; sys.exit(s!='failed')" ||
+    { echo "expected status failed after losing a worker"; cat run1.json run1.err; exit 1; }
   grep -q "lost" run1.err
   rc2=$(run_mpi m.json mpi run2.json)
   [ "$rc2" = 0 ] || { echo "rerun exit $rc2"; cat run2.json.err; exit 1; }

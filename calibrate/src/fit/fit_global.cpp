@@ -1,6 +1,7 @@
 // Bounded global search with NLopt (DIRECT-L or CRS2) over the free parameters, on the same
 // cost as the local solve. Amplitudes (A, hertz_scale) are searched in log space when their
-// lower bound is positive: their bounds span decades, and DIRECT divides boxes evenly.
+// lower bound is positive: their bounds span decades, and DIRECT divides boxes evenly. The
+// best point seen includes the start, so the search never returns a worse start.
 #include <nlopt.hpp>
 
 #include <cmath>
@@ -42,8 +43,21 @@ double Evaluate(unsigned n, const double* z, double* /*grad*/, void* data) {
 
 }  // namespace
 
-GlobalResult GlobalSearchStart(const Problem& problem, const ParameterVector& start) {
-  const FitOptions& o = problem.options;
+GlobalResult GlobalSearchStart(const Problem& full, const ParameterVector& start) {
+  const FitOptions& o = full.options;
+  // The global search only has to find the basin: it evaluates the cost on at most
+  // kMaxObservations observations spread evenly over the data (LM then uses all of them).
+  constexpr std::size_t kMaxObservations = 1000;
+  Problem reduced;
+  const Problem* used = &full;
+  if (full.observations.size() > kMaxObservations) {
+    reduced.options = full.options;
+    reduced.cases = full.cases;
+    for (std::size_t i = 0; i < kMaxObservations; ++i)
+      reduced.observations.push_back(full.observations[i * full.observations.size() / kMaxObservations]);
+    used = &reduced;
+  }
+  const Problem& problem = *used;
   Objective obj{&problem, {}, start, start};
   obj.best_cost = Cost(problem, start);
   for (int i = 0; i < kNumParameters; ++i)
@@ -51,7 +65,7 @@ GlobalResult GlobalSearchStart(const Problem& problem, const ParameterVector& st
   GlobalResult result;
   if (o.global == GlobalSearch::kNone || obj.free.empty()) {
     result.best = start;
-    result.cost = obj.best_cost;
+    result.cost = Cost(full, start);
     return result;
   }
   const unsigned n = static_cast<unsigned>(obj.free.size());
@@ -77,7 +91,7 @@ GlobalResult GlobalSearchStart(const Problem& problem, const ParameterVector& st
     // nlopt::roundoff_limited and friends: the best point seen so far is still a start.
   }
   result.best = obj.best;
-  result.cost = obj.best_cost;
+  result.cost = Cost(full, obj.best);
   result.evaluations = obj.evaluations;
   return result;
 }

@@ -17,3 +17,8 @@ add_executable(make_example_curves make_example_curves.cpp)
 target_link_libraries(make_example_curves PRIVATE mpdem::calibrate mpdem_warnings)
 add_test(NAME fit.example_csv_is_regenerated
          COMMAND make_example_curves --check ${MPDEM_SOURCE_DIR}/data/examples/plate_curves_example.csv)
+
+# import -> fit through the real CLI (run, cached rerun, user errors).
+add_test(NAME fit.cli_import_fit
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_import_fit.sh $<TARGET_FILE:mpdem> ${MPDEM_SOURCE_DIR})
+set_tests_properties(fit.cli_import_fit PROPERTIES TIMEOUT 120)

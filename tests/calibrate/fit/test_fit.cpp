@@ -203,7 +203,7 @@ TEST(MultipointFit, RobustLossResistsOutlierSteps) {
         if (curves[c].present[a]) curves[c].force_N[step * kPlates + a] *= 1.5;
   FitOptions plain, robust;
   robust.loss = Loss::kCauchy;
-  robust.loss_scale_N = 0.5;
+  robust.loss_scale_N = 5.0;  // noise ~0.2 N, outliers ~30 N at the large forces
   const FitResult a = FitMultipointLaw(curves, plain), b = FitMultipointLaw(curves, robust);
   const auto truth = Truth(spec);
   double error_plain = 0, error_robust = 0;

@@ -3,6 +3,7 @@
 # resolution study that data/pd/convergence.md records.
 add_executable(test_pd test_plates.cpp test_lps.cpp test_plate_confinement.cpp test_pd_stage.cpp)
 target_link_libraries(test_pd PRIVATE mpdem::calibrate GTest::gtest_main mpdem_warnings)
+target_include_directories(test_pd PRIVATE ${MPDEM_SOURCE_DIR}/calibrate/src)
 gtest_discover_tests(test_pd TEST_PREFIX "pd." DISCOVERY_TIMEOUT 60
                      PROPERTIES LABELS "pd")
 

@@ -227,7 +227,9 @@ TEST(Grain, ShellsFillTheSphereAndCubicMatchesLammps) {
   // Families are symmetric and sorted.
   for (int i = 0; i < cubic.nodes; ++i)
     for (std::int64_t b = cubic.offset[i]; b < cubic.offset[i + 1]; ++b) {
-      if (b > cubic.offset[i]) EXPECT_LT(cubic.neighbor[b - 1], cubic.neighbor[b]);
+      if (b > cubic.offset[i]) {
+        EXPECT_LT(cubic.neighbor[b - 1], cubic.neighbor[b]);
+      }
       const int j = cubic.neighbor[b];
       EXPECT_TRUE(std::binary_search(cubic.neighbor.begin() + cubic.offset[j],
                                      cubic.neighbor.begin() + cubic.offset[j + 1], i));

@@ -1,0 +1,92 @@
+// Slow (ctest -L slow): the resolution study of data/pd/convergence.md. Runs every default
+// loading case at nodes_across 12, 16, 20, 24 with the default material (plastic) and prints
+// the table; the plate force at eps 0.1 and 0.2 must change by < 5% between the two finest.
+// MPDEM_PD_CONVERGENCE_N="12 16 20 24" overrides the resolutions.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <sstream>
+
+#include "mpdem/calibrate/pd/plate_confinement.h"
+
+namespace mpdem::calibrate::pd {
+namespace {
+
+constexpr double kE = 5e9, kNu = 0.4;
+
+// Mean force of the rate-1 plates 0 and 6 at strain eps, linear between steps; NaN if the
+// case did not reach it with valid steps.
+double ForceAt(const PlateRunResult& r, double eps) {
+  double prev_e = 0.0, prev_f = 0.0;
+  for (int k = 0; k < r.steps; ++k) {
+    if (!r.valid[k]) return NAN;
+    const double f = 0.5 * (r.plate_force_N[k * kPlates] + r.plate_force_N[k * kPlates + 6]);
+    if (r.strain[k] >= eps - 1e-12) return prev_f + (f - prev_f) * (eps - prev_e) / (r.strain[k] - prev_e);
+    prev_e = r.strain[k];
+    prev_f = f;
+  }
+  return NAN;
+}
+
+TEST(PdConvergence, PlateForceConvergesWithNodesAcross) {
+  std::vector<int> ns = {12, 16, 20, 24};
+  if (const char* env = std::getenv("MPDEM_PD_CONVERGENCE_N")) {
+    ns.clear();
+    std::istringstream in(env);
+    for (int n; in >> n;) ns.push_back(n);
+  }
+  const std::vector<std::string> cases = {"uniaxial", "ratio:0", "ratio:0.25", "ratio:0.5", "triaxial"};
+  LpsMaterial m;
+  m.bulk_modulus_Pa = kE / (3 * (1 - 2 * kNu));
+  m.shear_modulus_Pa = kE / (2 * (1 + kNu));
+  m.yield_stress_Pa = 190e6;
+  std::printf("| case | n | nodes | F(0.1) N | F(0.2) N | change 0.1 | change 0.2 | spread(0.1) | valid to | iterations | energy error |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const auto& c : cases) {
+    double prev1 = NAN, prev2 = NAN, last_change1 = NAN, last_change2 = NAN;
+    for (const int n : ns) {
+      GrainOptions go;
+      go.nodes_across = n;
+      const Grain g = BuildGrain(go);
+      PlateRunOptions o;
+      o.loading = ParseLoadingCase(c);
+      o.max_strain = 0.3;
+      o.steps = 40;
+      o.threads = 2;
+      const auto r = RunPlateConfinement(g, m, o);
+      const double f1 = ForceAt(r, 0.1), f2 = ForceAt(r, 0.2);
+      // Spread of the 10 lateral (or all 12) plates at eps 0.1: (max - min)/mean.
+      double lo = 1e300, hi = 0, sum = 0;
+      int cnt = 0;
+      const int k = static_cast<int>(std::lround(0.1 / 0.3 * 40)) - 1;
+      for (int a = 0; a < kPlates; ++a)
+        if (o.loading.present[a] && o.loading.rate[a] > 0 && k < r.steps) {
+          const double f = r.plate_force_N[k * kPlates + a];
+          lo = std::min(lo, f);
+          hi = std::max(hi, f);
+          sum += f;
+          ++cnt;
+        }
+      long iters = 0;
+      for (auto it : r.iterations) iters += it;
+      last_change1 = (f1 - prev1) / prev1;
+      last_change2 = (f2 - prev2) / prev2;
+      double valid_to = 0;
+      for (int s = 0; s < r.steps; ++s)
+        if (r.valid[s]) valid_to = r.strain[s];
+      std::printf("| %s | %d | %d | %.2f | %.2f | %+.1f%% | %+.1f%% | %.3f | %.3f | %ld | %.2e |\n", c.c_str(), n,
+                  g.nodes, f1, f2, 100 * last_change1, 100 * last_change2, cnt ? (hi - lo) / (sum / cnt) : 0.0,
+                  valid_to, iters, r.energy_balance_error);
+      std::fflush(stdout);
+      prev1 = f1;
+      prev2 = f2;
+    }
+    EXPECT_LT(std::abs(last_change1), 0.05) << c;
+    if (!std::isnan(last_change2)) EXPECT_LT(std::abs(last_change2), 0.05) << c;
+  }
+}
+
+}  // namespace
+}  // namespace mpdem::calibrate::pd

@@ -28,7 +28,7 @@ Grain SmallGrain(NodeSet set = NodeSet::kShells, int n = 10, double perturbation
   return BuildGrain(o);
 }
 
-PlateRunOptions Run(const std::string& loading, double max_strain, int steps) {
+PlateRunOptions Options(const std::string& loading, double max_strain, int steps) {
   PlateRunOptions o;
   o.loading = ParseLoadingCase(loading);
   o.max_strain = max_strain;
@@ -46,7 +46,7 @@ int LastValid(const PlateRunResult& r) {
 TEST(PlateConfinement, ElasticEnergyBalanceAndSmallContactEnergy) {
   const Grain g = SmallGrain();
   for (const char* loading : {"uniaxial", "ratio:0.5"}) {
-    const auto r = RunPlateConfinement(g, Material(), Run(loading, 0.12, 24));
+    const auto r = RunPlateConfinement(g, Material(), Options(loading, 0.12, 24));
     EXPECT_EQ(r.unconverged_steps, 0) << loading;
     const int last = LastValid(r);
     ASSERT_EQ(last, r.steps - 1) << loading;
@@ -60,7 +60,7 @@ TEST(PlateConfinement, ElasticEnergyBalanceAndSmallContactEnergy) {
 
 TEST(PlateConfinement, PlasticEnergyBalanceWithPositiveDissipation) {
   const Grain g = SmallGrain();
-  const auto r = RunPlateConfinement(g, Material(190e6), Run("uniaxial", 0.12, 24));
+  const auto r = RunPlateConfinement(g, Material(190e6), Options("uniaxial", 0.12, 24));
   const int last = LastValid(r);
   ASSERT_EQ(last, r.steps - 1);
   std::printf("[ plastic uniaxial ] energy balance error %.3e, dissipation/work %.3f\n",
@@ -73,7 +73,7 @@ TEST(PlateConfinement, PlasticEnergyBalanceWithPositiveDissipation) {
 
 TEST(PlateConfinement, TenTimesStifferPenaltyChangesForcesByUnderTwoPercent) {
   const Grain g = SmallGrain();
-  auto soft = Run("ratio:0.5", 0.12, 12), stiff = soft;
+  auto soft = Options("ratio:0.5", 0.12, 12), stiff = soft;
   stiff.contact_stiffness_factor = 10 * soft.contact_stiffness_factor;
   const auto a = RunPlateConfinement(g, Material(), soft);
   const auto b = RunPlateConfinement(g, Material(), stiff);
@@ -91,14 +91,16 @@ TEST(PlateConfinement, TenTimesStifferPenaltyChangesForcesByUnderTwoPercent) {
 
 TEST(PlateConfinement, TriaxialCubicForcesShareTheLatticeSymmetry) {
   const Grain g = SmallGrain(NodeSet::kCubic, 10);
-  const auto r = RunPlateConfinement(g, Material(), Run("triaxial", 0.06, 6));
+  const auto r = RunPlateConfinement(g, Material(), Options("triaxial", 0.06, 6));
   for (int k = 0; k < r.steps; ++k) {
     double lo = 1e300, hi = 0.0;
     for (int p = 0; p < kPlates; ++p) {
       lo = std::min(lo, r.plate_force_N[k * kPlates + p]);
       hi = std::max(hi, r.plate_force_N[k * kPlates + p]);
     }
-    if (hi > 0) EXPECT_LT((hi - lo) / hi, 1e-3) << "step " << k;
+    if (hi > 0) {
+      EXPECT_LT((hi - lo) / hi, 1e-3) << "step " << k;
+    }
   }
   EXPECT_GT(r.max_force_N, 0.0);
 }
@@ -106,7 +108,7 @@ TEST(PlateConfinement, TriaxialCubicForcesShareTheLatticeSymmetry) {
 TEST(PlateConfinement, NetRotationStaysUnderOneDegreeWithPerturbation) {
   const Grain g = SmallGrain(NodeSet::kShells, 10, 0.2);
   for (const char* loading : {"uniaxial", "triaxial", "ratio:0"}) {
-    const auto r = RunPlateConfinement(g, Material(190e6), Run(loading, 0.12, 12));
+    const auto r = RunPlateConfinement(g, Material(190e6), Options(loading, 0.12, 12));
     std::printf("[ rotation %-9s] max %.4f deg\n", loading, r.max_rotation_deg);
     EXPECT_LT(r.max_rotation_deg, 1.0) << loading;
     EXPECT_EQ(r.unconverged_steps, 0) << loading;
@@ -115,7 +117,7 @@ TEST(PlateConfinement, NetRotationStaysUnderOneDegreeWithPerturbation) {
 
 TEST(PlateConfinement, BitwiseIdenticalForOneAndTwoThreads) {
   const Grain g = SmallGrain(NodeSet::kShells, 10, 0.1);
-  auto o = Run("ratio:0.25", 0.06, 4);
+  auto o = Options("ratio:0.25", 0.06, 4);
   const auto a = RunPlateConfinement(g, Material(190e6), o);
   o.threads = 2;
   const auto b = RunPlateConfinement(g, Material(190e6), o);
@@ -131,7 +133,7 @@ TEST(PlateConfinement, BitwiseIdenticalForOneAndTwoThreads) {
 // load); the ratio and its trend with n are in data/pd/README.md.
 TEST(PlateConfinement, UniaxialSmallStrainIsNearHertz) {
   const Grain g = SmallGrain(NodeSet::kShells, 12);
-  const auto r = RunPlateConfinement(g, Material(), Run("uniaxial", 0.04, 8));
+  const auto r = RunPlateConfinement(g, Material(), Options("uniaxial", 0.04, 8));
   for (int k = 3; k < r.steps; ++k) {
     const double eps = r.strain[k];
     const double hertz = 4.0 / 3.0 * kE / (1 - kNu * kNu) * g.radius_m * g.radius_m * std::pow(eps, 1.5);
@@ -145,7 +147,7 @@ TEST(PlateConfinement, UniaxialSmallStrainIsNearHertz) {
 TEST(PlateConfinement, CollapseEndsTheCaseAtTheLastValidStep) {
   // A soft elastic grain squeezed triaxially far beyond eps 0.17 collapses (DESIGN 3.5).
   const Grain g = SmallGrain(NodeSet::kShells, 8);
-  auto o = Run("triaxial", 0.6, 12);
+  auto o = Options("triaxial", 0.6, 12);
   o.max_iterations = 4000;
   const auto r = RunPlateConfinement(g, Material(), o);
   ASSERT_TRUE(r.collapsed_at_strain.has_value());
@@ -153,7 +155,9 @@ TEST(PlateConfinement, CollapseEndsTheCaseAtTheLastValidStep) {
   EXPECT_FALSE(r.valid[r.steps - 1]);
   EXPECT_LT(*r.collapsed_at_strain, 0.6);
   for (int k = 0; k + 1 < r.steps; ++k)
-    if (r.valid[k]) EXPECT_LE(r.strain[k], *r.collapsed_at_strain);
+    if (r.valid[k]) {
+      EXPECT_LE(r.strain[k], *r.collapsed_at_strain);
+    }
 }
 
 }  // namespace

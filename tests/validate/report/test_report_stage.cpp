@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -276,6 +277,14 @@ TEST(ReportStage, DrawsEveryPlotAndEmbedsItInBothDocuments) {
   const auto compaction = f.AddCompaction("dem", kYieldPressure_Pa);
   f.AddComparison(compaction, false);
   const auto out = f.Run(f.Params({{"title", "Report test"}}));
+  // MPDEM_TEST_REPORT_DIR=DIR keeps the files for looking at the plots.
+  if (const char* keep = std::getenv("MPDEM_TEST_REPORT_DIR")) {
+    fs::create_directories(keep);
+    for (const auto& file : out.summary.at("files")) {
+      const std::string name = file.at("name");
+      std::ofstream(fs::path(keep) / name, std::ios::binary) << FileContent(out.artifact, name);
+    }
+  }
 
   std::set<std::string> listed;
   for (const auto& file : out.summary.at("files")) {

@@ -45,10 +45,13 @@ std::string JoinPlates(const std::vector<int>& plates) {
 std::string GroupName(const std::vector<int>& plates) {
   if (plates.size() == 12) return "all 12 plates";
   const bool axial = std::find(plates.begin(), plates.end(), 0) != plates.end();
-  if (axial && plates.size() <= 2) return "axial plates " + JoinPlates(plates);
+  if (axial && plates.size() <= 2) return "plates " + JoinPlates(plates);
   if (!axial && plates.size() == 10) return "10 lateral plates";
   return "plates " + JoinPlates(plates);
 }
+
+// Keys inside narrow panels: symbol first, left-aligned text, a smaller font.
+constexpr const char* kPanelKey = "set key top left Left reverse samplen 2 spacing 1.1 font ',10'\n";
 
 // Panel layout of a multiplot: up to 3 columns.
 PlotSize Layout(std::size_t panels, int* rows, int* cols) {
@@ -67,11 +70,11 @@ void FitPlots(const FitInput& fit, std::size_t index, bool several, const Gnuplo
   std::ostringstream force, residual;
   const std::string common = "set grid\nset xlabel \"plate strain ε = (R − d)/R of the fastest plate (1)\"\n";
   force << "set multiplot layout " << rows << "," << cols << " title "
-        << Q("Contact force vs plate position: PD (points) and fitted law (lines), fit " + who)
-        << " noenhanced font ',13'\n" << common << "set ylabel \"plate force F (N)\"\nset key top left\n";
+        << Q("Contact force vs plate position: PD (points) and fitted law (lines) [" + who + "]")
+        << " noenhanced font ',13'\n" << common << "set ylabel \"plate force F (N)\"\n" << kPanelKey;
   residual << "set multiplot layout " << rows << "," << cols << " title "
-           << Q("Fit residuals F_law − F_PD per loading case, fit " + who) << " noenhanced font ',13'\n"
-           << common << "set ylabel \"residual F_{law} − F_{PD} (N)\"\nset key below\n";
+           << Q("Fit residuals per loading case: law minus PD force [" + who + "]") << " noenhanced font ',13'\n"
+           << common << "set ylabel \"residual F_{law} − F_{PD} (N)\"\n" << kPanelKey;
   for (std::size_t k = 0; k < fit.cases.size(); ++k) {
     const FitCase& c = fit.cases[k];
     std::ostringstream data;
@@ -102,11 +105,14 @@ void FitPlots(const FitInput& fit, std::size_t index, bool several, const Gnuplo
       residual << ", " << f << " using 1:" << col + 3 << " with points pt 7 ps 0.8 lc " << lc << " title "
                << Q(name) << " noenhanced";
       if (any_unused) {
-        force << ", " << f << " using 1:" << col + 1 << " with points pt 6 ps 0.8 lc " << lc << " title "
-              << Q(name + ": PD, outside fit window") << " noenhanced";
-        residual << ", " << f << " using 1:" << col + 4 << " with points pt 6 ps 0.8 lc " << lc << " title "
-                 << Q(name + ", outside fit window") << " noenhanced";
+        force << ", " << f << " using 1:" << col + 1 << " with points pt 6 ps 0.8 lc " << lc << " notitle";
+        residual << ", " << f << " using 1:" << col + 4 << " with points pt 6 ps 0.8 lc " << lc << " notitle";
       }
+    }
+    // One key entry for the open symbol of every group.
+    if (any_unused) {
+      force << ", keyentry with points pt 6 ps 0.8 lc rgb 'black' title 'PD, outside the fit window'";
+      residual << ", keyentry with points pt 6 ps 0.8 lc rgb 'black' title 'outside the fit window'";
     }
     force << "\n";
     residual << "\n";
@@ -132,7 +138,7 @@ void CurvePlot(const std::vector<CurveInput>& curves, const Gnuplot& gp, DrawnPl
   s << "set multiplot layout " << rows << "," << cols
     << " title \"Contact force vs plate position (plate curves; no fit given)\" font ',13'\n"
     << "set grid\nset xlabel \"plate strain ε = (R − d)/R of the fastest plate (1)\"\n"
-    << "set ylabel \"plate force F (N)\"\nset key top left\n";
+    << "set ylabel \"plate force F (N)\"\n" << kPanelKey;
   for (std::size_t k = 0; k < curves.size(); ++k) {
     const calibrate::PlateCurves& c = curves[k].curves;
     // Plates with identical distance histories form one group (their mean is plotted).
@@ -268,7 +274,7 @@ void CompactionPlots(const ReportInputs& in, const ReportOptions& options, const
   {
     std::ostringstream s;
     s << "set title \"Relative density vs axial stress: die compaction\"\n" << xlabel
-      << "set ylabel \"relative density ρ (1)\"\nset key bottom right box opaque\nplot ";
+      << "set ylabel \"relative density ρ (1)\"\nset key bottom right Left reverse box opaque\nplot ";
     bool comma = false;
     for (std::size_t i = 0; i < cf.size(); ++i) {
       s << (comma ? ", " : "") << cf[i].loading << " using ($1/1e6):2 with lines lw 2 dt 1 lc " << i + 1 << " title "
@@ -292,7 +298,7 @@ void CompactionPlots(const ReportInputs& in, const ReportOptions& options, const
     std::ostringstream s;
     s << "set title \"Heckel plot (lines: fits to the linear part, " << Fmt(options.heckel_lo_Pa * 1e-6, 4) << "–"
       << Fmt(options.heckel_hi_Pa * 1e-6, 4) << " MPa)\"\n" << xlabel
-      << "set ylabel \"ln(1/(1 − ρ)) (1)\"\nset key top left box opaque\nplot ";
+      << "set ylabel \"ln(1/(1 − ρ)) (1)\"\nset key top left Left reverse box opaque\nplot ";
     bool comma = false;
     for (std::size_t i = 0; i < cf.size(); ++i) {
       s << (comma ? ", " : "") << cf[i].loading << " using ($1/1e6):4 with lines lw 2 lc " << i + 1 << " title "
@@ -300,14 +306,14 @@ void CompactionPlots(const ReportInputs& in, const ReportOptions& options, const
       comma = true;
       if (cf[i].heckel)
         s << ", " << cf[i].heckel_line << " using ($1/1e6):2 with lines lw 2 dt 3 lc " << i + 1 << " title "
-          << Q(sim(i) + ": P_y = " + Fmt(cf[i].heckel->yield_pressure_Pa * 1e-6, 4) + " MPa") << " noenhanced";
+          << Q(sim(i) + ": Heckel line, yield pressure " + Fmt(cf[i].heckel->yield_pressure_Pa * 1e-6, 4) + " MPa") << " noenhanced";
     }
     if (!ref_file.empty()) {
       s << (comma ? ", " : "") << ref_file << " using ($1/1e6):4 with points pt 5 ps 1.1 lc rgb 'black' title "
         << Q(ReferenceTitle(*in.reference)) << " noenhanced";
       if (ref_heckel)
         s << ", " << ref_line << " using ($1/1e6):2 with lines lw 2 dt 3 lc rgb 'black' title "
-          << Q("reference: P_y = " + Fmt(ref_heckel->yield_pressure_Pa * 1e-6, 4) + " MPa") << " noenhanced";
+          << Q("reference: Heckel line, yield pressure " + Fmt(ref_heckel->yield_pressure_Pa * 1e-6, 4) + " MPa") << " noenhanced";
     }
     s << "\n";
     Render(gp, "heckel", s.str(), size, files);
@@ -319,7 +325,7 @@ void CompactionPlots(const ReportInputs& in, const ReportOptions& options, const
   {
     std::ostringstream s;
     s << "set title \"Lateral/axial stress ratio vs axial stress\"\n" << xlabel
-      << "set ylabel \"stress ratio σ_l/σ_a (1)\"\nset yrange [0:*]\nset key below\nplot ";
+      << "set ylabel \"stress ratio σ_l/σ_a (1)\"\nset yrange [0:*]\nset key below Left reverse\nplot ";
     bool comma = false;
     for (std::size_t i = 0; i < cf.size(); ++i) {
       s << (comma ? ", " : "") << cf[i].loading << " using ($1/1e6):5 with lines lw 2 dt 1 lc " << i + 1 << " title "
