@@ -60,7 +60,8 @@ class SpinStage final : public StageKind {
   std::vector<InputSpec> inputs() const override { return {}; }
   Json Run(StageContext& ctx) const override {
     const auto n = ctx.params.at("iterations").get<std::int64_t>();
-    const std::int64_t h = static_cast<std::int64_t>(Spin(n + ctx.params.at("value").get<std::int64_t>()) >> 1);
+    const std::int64_t h =
+        static_cast<std::int64_t>(Spin(n + ctx.params.at("value").get<std::int64_t>()) >> 1);
     ctx.artifact.WriteInts("hash", std::vector<std::int64_t>{h});
     return {{"hash", h}};
   }
@@ -69,8 +70,9 @@ class SpinStage final : public StageKind {
 Json Sweep(const std::string& kind, const Json& params, int tasks) {
   Json values = Json::array();
   for (int i = 0; i < tasks; ++i) values.push_back(i);
-  return {{"pipeline", "bench-engine-mpi"},
-          {"stages", {{"s", {{"kind", kind}, {"params", params}, {"sweep", {{"value", values}}}}}}}};
+  return {
+      {"pipeline", "bench-engine-mpi"},
+      {"stages", {{"s", {{"kind", kind}, {"params", params}, {"sweep", {{"value", values}}}}}}}};
 }
 
 struct Timed {
@@ -104,9 +106,12 @@ int RunMpiEngineBench(const std::vector<std::string>& args, std::ostream& out) {
   std::string executor = "mpi";
   bool json = false;
   app.add_option("--executor", executor, "must be mpi here")->check(CLI::IsMember({"mpi"}));
-  app.add_option("--tasks", tasks, "util.sleep (0 ms) tasks for the overhead")->check(CLI::Range(1, 100000));
-  app.add_option("--cpu-tasks", cpu_tasks, "CPU-bound tasks for the speed-up")->check(CLI::Range(2, 10000));
-  app.add_option("--cpu-seconds", cpu_seconds, "CPU time of one CPU-bound task")->check(CLI::Range(0.01, 600.0));
+  app.add_option("--tasks", tasks, "util.sleep (0 ms) tasks for the overhead")
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--cpu-tasks", cpu_tasks, "CPU-bound tasks for the speed-up")
+      ->check(CLI::Range(2, 10000));
+  app.add_option("--cpu-seconds", cpu_seconds, "CPU time of one CPU-bound task")
+      ->check(CLI::Range(0.01, 600.0));
   app.add_flag("--json", json, "print one JSON object");
   std::vector<std::string> rev(args.rbegin(), args.rend());
   try {
@@ -203,8 +208,9 @@ int RunMpiEngineBench(const std::vector<std::string>& args, std::ostream& out) {
   } else {
     out << "MPI executor benchmark (" << session.size() << " ranks: rank 0 schedules, " << workers
         << " workers)\n"
-        << "  util.sleep 0 ms x " << tasks << ": MPI " << result["mpi_cold_run_seconds"].get<double>()
-        << " s (" << result["mpi_per_task_overhead_seconds"].get<double>() * 1e3 << " ms/task), local -j "
+        << "  util.sleep 0 ms x " << tasks << ": MPI "
+        << result["mpi_cold_run_seconds"].get<double>() << " s ("
+        << result["mpi_per_task_overhead_seconds"].get<double>() * 1e3 << " ms/task), local -j "
         << workers << " " << result["local_cold_run_seconds"].get<double>() << " s ("
         << result["local_per_task_overhead_seconds"].get<double>() * 1e3 << " ms/task)\n"
         << "  CPU-bound " << cpu_tasks << " x " << cpu_seconds << " s: 1 worker "

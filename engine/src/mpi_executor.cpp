@@ -104,9 +104,9 @@ void ReapSends(std::vector<std::unique_ptr<PendingSend>>& pending) {
 }
 
 Json InputToJson(const InputArtifact& a) {
-  return {{"key", a.key},         {"stage", a.stage},   {"label", a.label},
-          {"kind", a.kind},       {"version", a.version}, {"file", a.file.string()},
-          {"params", a.params},   {"summary", a.summary}};
+  return {{"key", a.key},       {"stage", a.stage},     {"label", a.label},
+          {"kind", a.kind},     {"version", a.version}, {"file", a.file.string()},
+          {"params", a.params}, {"summary", a.summary}};
 }
 
 InputArtifact InputFromJson(const Json& j) {
@@ -271,13 +271,18 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
           }
           break;
         }
-        case kDetach: root_timeout_s = 0.0; break;
-        case kPing: break;
+        case kDetach:
+          root_timeout_s = 0.0;
+          break;
+        case kPing:
+          break;
         case kCancel:
           local->CancelAll();
           current.reset();
           break;
-        case kShutdown: local->CancelAll(); return 0;
+        case kShutdown:
+          local->CancelAll();
+          return 0;
         case kJob: {
           const Json j = Json::parse(m->text);
           current_seq = j.at("seq").get<long>();
@@ -293,7 +298,8 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
           last_heartbeat = Clock::now();
           break;
         }
-        default: break;
+        default:
+          break;
       }
     }
     if (current) {
@@ -328,13 +334,15 @@ class MpiExecutor final : public Executor {
     const int available = session.size() - 1;
     if (available < 1)
       throw UserError(
-          "--executor mpi: no worker ranks; start the run with `mpirun -np N mpdem run ...` and N >= 2 "
+          "--executor mpi: no worker ranks; start the run with `mpirun -np N mpdem run ...` and N "
+          ">= 2 "
           "(rank 0 schedules, ranks 1..N-1 compute)");
     const int n = options_.max_workers > 0 ? std::min(options_.max_workers, available) : available;
-    const std::string hello = Json{{"heartbeat_s", options_.heartbeat_s},
-                                   {"worker_timeout_s", options_.worker_timeout_s},
-                                   {"task_timeout_s", options_.task_timeout_s}}
-                                  .dump();
+    const std::string hello = Json{
+        {"heartbeat_s", options_.heartbeat_s},
+        {"worker_timeout_s", options_.worker_timeout_s},
+        {"task_timeout_s",
+         options_.task_timeout_s}}.dump();
     for (int r = 1; r <= n; ++r) {
       Worker w;
       w.rank = r;
@@ -455,7 +463,8 @@ class MpiExecutor final : public Executor {
     const Json j = Json::parse(m.text, nullptr, false);
     if (j.is_discarded() || !w->busy || j.value("seq", -1L) != w->seq) return;  // stale
     if (m.tag == kLog) {
-      if (options_.log) options_.log(w->job, j.at("level").get<std::string>(), j.at("message").get<std::string>());
+      if (options_.log)
+        options_.log(w->job, j.at("level").get<std::string>(), j.at("message").get<std::string>());
       return;
     }
     if (m.tag != kResult) return;
@@ -464,7 +473,8 @@ class MpiExecutor final : public Executor {
       o = TaskOutcomeFromJson(j.at("outcome"), w->job.index);
     } catch (const std::exception& e) {
       o.index = w->job.index;
-      o.error = "malformed result from MPI worker rank " + std::to_string(w->rank) + ": " + e.what();
+      o.error =
+          "malformed result from MPI worker rank " + std::to_string(w->rank) + ": " + e.what();
     }
     w->busy = false;
     done.push_back(std::move(o));
@@ -518,9 +528,10 @@ void MpiRunSupport::AddOptions(CLI::App* run) {
                   "where tasks run: local (forked processes on this machine, default) or mpi "
                   "(start with mpirun -np N: rank 0 schedules, ranks 1..N-1 compute)")
       ->check(CLI::IsMember({"local", "mpi"}));
-  run->add_option("--mpi-worker-timeout", worker_timeout_s,
-                  "seconds without a heartbeat after which an MPI worker counts as lost and its task fails "
-                  "(default 60)")
+  run->add_option(
+         "--mpi-worker-timeout", worker_timeout_s,
+         "seconds without a heartbeat after which an MPI worker counts as lost and its task fails "
+         "(default 60)")
       ->check(CLI::Range(2.0, 1e7));
 }
 
@@ -550,7 +561,8 @@ int MpiRunSupport::DefaultThreadsPerTask() const {
   int cores = 1;
   if (sched_getaffinity(0, sizeof set, &set) == 0) cores = std::max(1, CPU_COUNT(&set));
   int local = 1;
-  if (const char* env = std::getenv("OMPI_COMM_WORLD_LOCAL_SIZE")) local = std::max(1, std::atoi(env));
+  if (const char* env = std::getenv("OMPI_COMM_WORLD_LOCAL_SIZE"))
+    local = std::max(1, std::atoi(env));
   return std::max(1, cores / local);
 }
 

@@ -14,7 +14,8 @@ namespace fs = std::filesystem;
 
 std::string DecodeBase64(const std::string& text) {
   if (text.size() % 4 != 0)
-    throw std::invalid_argument("base64: length " + std::to_string(text.size()) + " is not a multiple of 4");
+    throw std::invalid_argument("base64: length " + std::to_string(text.size()) +
+                                " is not a multiple of 4");
   auto value = [&](std::size_t i) -> int {
     const char c = text[i];
     if (c >= 'A' && c <= 'Z') return c - 'A';
@@ -50,9 +51,11 @@ std::vector<fs::path> ExportArtifactFiles(const fs::path& artifact, const fs::pa
     if (name.empty() || name.is_absolute() || *name.begin() == "..")
       throw TaskError(where + ": file name must be relative and stay inside the output directory");
     const auto content = reader.ReadStrings(path);
-    if (content.size() != 1) throw TaskError(where + ": expected one string (the file's content), found " +
-                                             std::to_string(content.size()));
-    const std::string encoding = reader.HasAttribute(path, "encoding") ? reader.ReadAttributeString(path, "encoding") : "";
+    if (content.size() != 1)
+      throw TaskError(where + ": expected one string (the file's content), found " +
+                      std::to_string(content.size()));
+    const std::string encoding =
+        reader.HasAttribute(path, "encoding") ? reader.ReadAttributeString(path, "encoding") : "";
     std::string bytes;
     if (encoding == "utf-8") {
       bytes = content[0];
@@ -63,7 +66,8 @@ std::vector<fs::path> ExportArtifactFiles(const fs::path& artifact, const fs::pa
         throw TaskError(where + ": " + e.what());
       }
     } else {
-      throw TaskError(where + ": attribute encoding is '" + encoding + "' (expected \"utf-8\" or \"base64\")");
+      throw TaskError(where + ": attribute encoding is '" + encoding +
+                      "' (expected \"utf-8\" or \"base64\")");
     }
     const fs::path out = dir / name;
     std::error_code ec;
@@ -81,7 +85,9 @@ namespace {
 
 std::string SafeDirName(const std::string& label) {
   std::string s;
-  for (char c : label) s.push_back(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.' ? c : '_');
+  for (char c : label)
+    s.push_back(
+        std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.' ? c : '_');
   return s;
 }
 
@@ -101,13 +107,15 @@ int DoReport(const Registry& registry, const std::string& source, const std::str
     if (t->artifact.empty()) {
       std::cerr << "mpdem report: " << t->label << ": " << t->status
                 << (results.from_lock && (t->status == "computed" || t->status == "cached")
-                        ? ", but its artifact is not in the cache (run the manifest or `mpdem reproduce --cache DIR` the lock)"
+                        ? ", but its artifact is not in the cache (run the manifest or `mpdem "
+                          "reproduce --cache DIR` the lock)"
                         : ": no artifact")
                 << "\n";
       status = 1;
       continue;
     }
-    const fs::path dir = reports.size() == 1 ? fs::path(out_dir) : fs::path(out_dir) / SafeDirName(t->label);
+    const fs::path dir =
+        reports.size() == 1 ? fs::path(out_dir) : fs::path(out_dir) / SafeDirName(t->label);
     const auto files = ExportArtifactFiles(t->artifact, dir);
     std::cout << t->label << ": " << files.size() << " files in " << dir.string() << "\n";
     for (const auto& f : files) std::cout << "  " << f.string() << "\n";
@@ -121,13 +129,17 @@ void AddReportCommand(CLI::App& app, const Registry& registry, CommandTable& tab
   auto source = std::make_shared<std::string>(), out = std::make_shared<std::string>();
   auto cache = std::make_shared<std::string>();
   auto jobs = std::make_shared<int>(1);
-  auto* sub = app.add_subcommand("report",
-                                 "write the files (plots, index.html, summary.md) of every `report` task of a manifest "
-                                 "(run first, cached) or a lock into a directory");
+  auto* sub = app.add_subcommand(
+      "report",
+      "write the files (plots, index.html, summary.md) of every `report` task of a manifest "
+      "(run first, cached) or a lock into a directory");
   sub->add_option("source", *source, "manifest, or a lock file written by `mpdem run`")->required();
-  sub->add_option("-o,--output", *out, "output directory (with several report tasks: one subdirectory each)")->required();
+  sub->add_option("-o,--output", *out,
+                  "output directory (with several report tasks: one subdirectory each)")
+      ->required();
   AddCacheOption(sub, *cache);
-  sub->add_option("-j,--jobs", *jobs, "tasks run in parallel when the manifest has work left (default 1)");
+  sub->add_option("-j,--jobs", *jobs,
+                  "tasks run in parallel when the manifest has work left (default 1)");
   table.Add(sub, [=, &registry] { return DoReport(registry, *source, *out, *cache, *jobs); });
 }
 

@@ -30,7 +30,8 @@ LockFile ReadLockFile(const fs::path& path) {
   if (!lock.doc.is_object() || !lock.doc.contains("lock_version"))
     throw UserError(where + "lock_version: missing (not a lock file written by `mpdem run`)");
   if (lock.doc["lock_version"] != 1)
-    throw UserError(where + "lock_version: " + lock.doc["lock_version"].dump() + " is not supported (expected 1)");
+    throw UserError(where + "lock_version: " + lock.doc["lock_version"].dump() +
+                    " is not supported (expected 1)");
   if (!lock.doc.contains("tasks") || !lock.doc["tasks"].is_array())
     throw UserError(where + "tasks: expected an array");
   const auto& tasks = lock.doc["tasks"];
@@ -39,11 +40,14 @@ LockFile ReadLockFile(const fs::path& path) {
     const Json& t = tasks[i];
     if (!t.is_object()) throw UserError(at + ": expected an object");
     for (const char* f : {"stage", "label", "kind", "key", "status"})
-      if (!t.contains(f) || !t[f].is_string()) throw UserError(at + "." + f + ": expected a string");
+      if (!t.contains(f) || !t[f].is_string())
+        throw UserError(at + "." + f + ": expected a string");
     if (!t.contains("version") || !t["version"].is_number_integer())
       throw UserError(at + ".version: expected an integer");
-    if (!t.contains("params") || !t["params"].is_object()) throw UserError(at + ".params: expected an object");
-    if (!t.contains("inputs") || !t["inputs"].is_object()) throw UserError(at + ".inputs: expected an object");
+    if (!t.contains("params") || !t["params"].is_object())
+      throw UserError(at + ".params: expected an object");
+    if (!t.contains("inputs") || !t["inputs"].is_object())
+      throw UserError(at + ".inputs: expected an object");
   }
   return lock;
 }
@@ -76,14 +80,18 @@ void CompareJson(const Json& a, const Json& b, const std::string& path, const To
     for (auto it = b.begin(); it != b.end(); ++it) keys.insert(it.key());
     for (const auto& k : keys) {
       const std::string p = path.empty() ? k : path + "." + k;
-      if (!a.contains(k)) out.push_back(p + ": absent in the lock");
-      else if (!b.contains(k)) out.push_back(p + ": absent now");
-      else CompareJson(a[k], b[k], p, tol, out);
+      if (!a.contains(k))
+        out.push_back(p + ": absent in the lock");
+      else if (!b.contains(k))
+        out.push_back(p + ": absent now");
+      else
+        CompareJson(a[k], b[k], p, tol, out);
     }
     return;
   }
   if (a.is_array() && b.is_array() && a.size() == b.size()) {
-    for (std::size_t i = 0; i < a.size(); ++i) CompareJson(a[i], b[i], path + "[" + std::to_string(i) + "]", tol, out);
+    for (std::size_t i = 0; i < a.size(); ++i)
+      CompareJson(a[i], b[i], path + "[" + std::to_string(i) + "]", tol, out);
     return;
   }
   if (a != b) {
@@ -104,7 +112,8 @@ int Cores() {
 // recomputed from kind, this build's version, params (kFile contents re-hashed) and the
 // recomputed keys of the inputs. Problems that make a task impossible to rerun as recorded
 // (unknown kind, changed input file) go into `blocked` (index -> reason).
-Plan PlanFromLock(const Registry& registry, const LockFile& lock, std::map<int, std::string>& blocked) {
+Plan PlanFromLock(const Registry& registry, const LockFile& lock,
+                  std::map<int, std::string>& blocked) {
   Plan plan;
   plan.manifest_path = lock.doc.value("manifest", lock.path.string());
   plan.manifest_display = lock.path.string();
@@ -128,10 +137,13 @@ Plan PlanFromLock(const Registry& registry, const LockFile& lock, std::map<int, 
     if (!t.stage_kind) blocked[index] = "kind '" + t.kind + "' is not registered in this build";
     if (t.stage_kind) {
       for (const auto& spec : t.stage_kind->params()) {
-        if (spec.type != ParamType::kFile || !t.params.contains(spec.name) || t.params[spec.name].is_null()) continue;
-        const Json& v = t.params[spec.name];
+        if (spec.type != ParamType::kFile || !t.params.contains(spec.name) ||
+            t.params[spec.name].is_null())
+          continue;
+        const Json v = t.params[spec.name];  // a copy: the entry is replaced below
         if (!v.is_object() || !v.contains("path") || !v.contains("sha256"))
-          throw UserError(at + ".params." + spec.name + ": expected {\"path\", \"sha256\"} for a file parameter");
+          throw UserError(at + ".params." + spec.name +
+                          ": expected {\"path\", \"sha256\"} for a file parameter");
         const fs::path file = v["path"].get<std::string>();
         t.params[spec.name] = file.string();
         std::string hash;
@@ -142,7 +154,8 @@ Plan PlanFromLock(const Registry& registry, const LockFile& lock, std::map<int, 
           hash = v["sha256"];
         }
         if (hash != v["sha256"] && !blocked.count(index))
-          blocked[index] = "params." + spec.name + ": content of " + file.string() + " changed since the lock";
+          blocked[index] =
+              "params." + spec.name + ": content of " + file.string() + " changed since the lock";
         key_params[spec.name] = Json{{"sha256", v["sha256"]}};
       }
     }
@@ -151,12 +164,15 @@ Plan PlanFromLock(const Registry& registry, const LockFile& lock, std::map<int, 
       const bool many = it.value().is_array();
       std::vector<int> indices;
       for (const auto& k : many ? it.value() : Json::array({it.value()})) {
-        const auto found = k.is_string() ? by_lock_key.find(k.get<std::string>()) : by_lock_key.end();
+        const auto found =
+            k.is_string() ? by_lock_key.find(k.get<std::string>()) : by_lock_key.end();
         if (found == by_lock_key.end())
-          throw UserError(at + ".inputs." + it.key() + ": key " + k.dump() + " is not an earlier task of the lock");
+          throw UserError(at + ".inputs." + it.key() + ": key " + k.dump() +
+                          " is not an earlier task of the lock");
         indices.push_back(found->second);
         if (blocked.count(found->second) && !blocked.count(index))
-          blocked[index] = "input " + tasks[found->second]["label"].get<std::string>() + " cannot be rerun";
+          blocked[index] =
+              "input " + tasks[found->second]["label"].get<std::string>() + " cannot be rerun";
       }
       t.inputs[it.key()] = indices;
       t.input_is_many[it.key()] = many;
@@ -170,8 +186,8 @@ Plan PlanFromLock(const Registry& registry, const LockFile& lock, std::map<int, 
   return plan;
 }
 
-int DoReproduce(const Registry& registry, const std::string& lock_path, const std::string& cache_option, int jobs,
-                int threads, bool json) {
+int DoReproduce(const Registry& registry, const std::string& lock_path,
+                const std::string& cache_option, int jobs, int threads, bool json) {
   if (jobs < 1) throw UserError("-j " + std::to_string(jobs) + ": must be >= 1");
   const LockFile lock = ReadLockFile(lock_path);
   Tolerance tol;
@@ -203,7 +219,9 @@ int DoReproduce(const Registry& registry, const std::string& lock_path, const st
     cache_dir = cache_option;
     std::error_code ec;
     if (fs::exists(cache_dir, ec) && !fs::is_empty(cache_dir, ec))
-      throw UserError("--cache " + cache_option + ": not empty; reproduce computes in a fresh cache (give a new or empty directory)");
+      throw UserError(
+          "--cache " + cache_option +
+          ": not empty; reproduce computes in a fresh cache (give a new or empty directory)");
   }
 
   // Tasks that cannot be rerun are left out of the plan that runs; their dependents too.
@@ -243,14 +261,17 @@ int DoReproduce(const Registry& registry, const std::string& lock_path, const st
     row.label = t.label;
     row.lock_key = lt["key"];
     row.key = t.key;
-    row.lock_data = lt.value("data_sha256", Json(nullptr)).is_string() ? lt["data_sha256"].get<std::string>() : "";
+    row.lock_data = lt.value("data_sha256", Json(nullptr)).is_string()
+                        ? lt["data_sha256"].get<std::string>()
+                        : "";
     const bool lock_ok = lt["status"] == "computed" || lt["status"] == "cached";
     if (row.key != row.lock_key) {
       const int lv = lt["version"];
-      row.details.push_back("key differs: lock " + ShortKey(row.lock_key) + ", now " + ShortKey(row.key) +
-                            (lv != t.version ? " (kind version " + std::to_string(lv) + " in the lock, " +
-                                                   std::to_string(t.version) + " in this build)"
-                                             : " (an input key or parameter changed)"));
+      row.details.push_back(
+          "key differs: lock " + ShortKey(row.lock_key) + ", now " + ShortKey(row.key) +
+          (lv != t.version ? " (kind version " + std::to_string(lv) + " in the lock, " +
+                                 std::to_string(t.version) + " in this build)"
+                           : " (an input key or parameter changed)"));
     }
     if (blocked.count(i)) {
       row.status = "differs";
@@ -261,7 +282,8 @@ int DoReproduce(const Registry& registry, const std::string& lock_path, const st
       row.data = ok ? st.record.data_sha256 : "";
       if (!lock_ok && !ok) {
         row.status = "identical";  // failed in the lock, fails again
-        row.details.push_back("not ok in the lock (" + lt["status"].get<std::string>() + "), " + st.status + " now");
+        row.details.push_back("not ok in the lock (" + lt["status"].get<std::string>() + "), " +
+                              st.status + " now");
       } else if (!ok) {
         row.status = "differs";
         row.details.push_back(st.status + " now: " + st.error);
@@ -280,11 +302,12 @@ int DoReproduce(const Registry& registry, const std::string& lock_path, const st
             if (st.record.summary.contains(f)) now[f] = st.record.summary[f];
           CompareJson(headline[t.label], now, "", tol, diffs);
         } else {
-          CompareJson(lt.value("summary", Json::object()), st.record.summary, "summary", tol, diffs);
+          CompareJson(lt.value("summary", Json::object()), st.record.summary, "summary", tol,
+                      diffs);
         }
         row.status = diffs.empty() ? "equivalent" : "differs";
-        row.details.push_back("data_sha256 differs: lock " + ShortKey(row.lock_data) + ", now " + ShortKey(row.data) +
-                              "; " + (has_headline ? "headline" : "summary") +
+        row.details.push_back("data_sha256 differs: lock " + ShortKey(row.lock_data) + ", now " +
+                              ShortKey(row.data) + "; " + (has_headline ? "headline" : "summary") +
                               (diffs.empty() ? " within tolerance" : " outside tolerance:"));
         row.details.insert(row.details.end(), diffs.begin(), diffs.end());
       }
@@ -299,12 +322,19 @@ int DoReproduce(const Registry& registry, const std::string& lock_path, const st
     fs::remove_all(cache_dir, ec);
   }
 
-  const std::string verdict = !all_ok ? "differs" : bitwise ? "reproduced" : "reproduced within tolerance";
+  const std::string verdict = !all_ok   ? "differs"
+                              : bitwise ? "reproduced"
+                                        : "reproduced within tolerance";
   if (json) {
     Json tasks = Json::array();
     for (const auto& r : rows)
-      tasks.push_back({{"label", r.label}, {"status", r.status}, {"lock_key", r.lock_key}, {"key", r.key},
-                       {"lock_data_sha256", r.lock_data}, {"data_sha256", r.data}, {"details", r.details}});
+      tasks.push_back({{"label", r.label},
+                       {"status", r.status},
+                       {"lock_key", r.lock_key},
+                       {"key", r.key},
+                       {"lock_data_sha256", r.lock_data},
+                       {"data_sha256", r.data},
+                       {"details", r.details}});
     std::cout << Json{{"status", verdict},
                       {"bitwise", bitwise && all_ok},
                       {"lock", fs::absolute(lock.path).string()},
@@ -316,11 +346,14 @@ int DoReproduce(const Registry& registry, const std::string& lock_path, const st
   } else {
     std::size_t width = 5;
     for (const auto& r : rows) width = std::max(width, r.label.size());
-    std::cout << "reproduce " << lock_path << ": " << verdict << " (" << rows.size() << " tasks, code "
-              << CodeVersion() << ", lock " << lock.doc.value("code_version", "?") << ")\n";
+    std::cout << "reproduce " << lock_path << ": " << verdict << " (" << rows.size()
+              << " tasks, code " << CodeVersion() << ", lock "
+              << lock.doc.value("code_version", "?") << ")\n";
     for (const auto& r : rows) {
-      if (all_ok && r.status == "identical" && r.details.empty()) continue;  // the table lists what is not bitwise equal
-      std::cout << "  " << r.label << std::string(width - r.label.size() + 2, ' ') << r.status << "\n";
+      if (all_ok && r.status == "identical" && r.details.empty())
+        continue;  // the table lists what is not bitwise equal
+      std::cout << "  " << r.label << std::string(width - r.label.size() + 2, ' ') << r.status
+                << "\n";
       for (const auto& d : r.details) std::cout << "  " << std::string(width + 2, ' ') << d << "\n";
     }
   }
@@ -333,15 +366,19 @@ void AddReproduceCommand(CLI::App& app, const Registry& registry, CommandTable& 
   auto lock = std::make_shared<std::string>(), cache = std::make_shared<std::string>();
   auto jobs = std::make_shared<int>(1), threads = std::make_shared<int>(0);
   auto json = std::make_shared<bool>(false);
-  auto* sub = app.add_subcommand(
-      "reproduce", "recompute every task of a lock file in a fresh cache and compare keys, data_sha256 and headline "
-                   "results (exit 0 reproduced, 1 differs)");
-  sub->add_option("lock", *lock, "lock file written by `mpdem run` (<manifest stem>.lock.json)")->required();
-  sub->add_option("--cache", *cache, "new or empty directory to compute in and keep (default: a temporary one)");
+  auto* sub = app.add_subcommand("reproduce",
+                                 "recompute every task of a lock file in a fresh cache and compare "
+                                 "keys, data_sha256 and headline "
+                                 "results (exit 0 reproduced, 1 differs)");
+  sub->add_option("lock", *lock, "lock file written by `mpdem run` (<manifest stem>.lock.json)")
+      ->required();
+  sub->add_option("--cache", *cache,
+                  "new or empty directory to compute in and keep (default: a temporary one)");
   sub->add_option("-j,--jobs", *jobs, "tasks run in parallel (default 1)");
   sub->add_option("--threads-per-task", *threads, "OpenMP threads per task (default: cores / -j)");
   sub->add_flag("--json", *json, "print one JSON object with every task's comparison on stdout");
-  table.Add(sub, [=, &registry] { return DoReproduce(registry, *lock, *cache, *jobs, *threads, *json); });
+  table.Add(
+      sub, [=, &registry] { return DoReproduce(registry, *lock, *cache, *jobs, *threads, *json); });
 }
 
 }  // namespace mpdem::engine

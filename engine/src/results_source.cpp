@@ -33,7 +33,8 @@ Results LoadResults(const Registry& registry, const fs::path& path, const Result
     if (options.need_artifacts) {
       const fs::path dir = ResolveCacheDir(options.cache);
       if (!fs::exists(dir / "index.sqlite"))
-        throw UserError("cache " + dir.string() + ": no index.sqlite; give --cache DIR of the run that wrote " +
+        throw UserError("cache " + dir.string() +
+                        ": no index.sqlite; give --cache DIR of the run that wrote " +
                         path.string() + " (or `mpdem reproduce` it)");
       cache = std::make_unique<Cache>(dir, false);
     }
@@ -47,7 +48,8 @@ Results LoadResults(const Registry& registry, const fs::path& path, const Result
       if (t.contains("summary") && t["summary"].is_object()) r.summary = t["summary"];
       if (cache && (r.status == "computed" || r.status == "cached")) {
         const auto rec = cache->Find(r.key);
-        if (rec && rec->status == "ok" && fs::exists(cache->ArtifactFile(*rec))) r.artifact = cache->ArtifactFile(*rec);
+        if (rec && rec->status == "ok" && fs::exists(cache->ArtifactFile(*rec)))
+          r.artifact = cache->ArtifactFile(*rec);
       }
       out.tasks.push_back(std::move(r));
     }
@@ -80,8 +82,8 @@ Results LoadResults(const Registry& registry, const fs::path& path, const Result
     computed += st.status == "computed";
     out.tasks.push_back(std::move(r));
   }
-  std::cerr << "mpdem: ran " << path.string() << ": " << run.status << ", " << plan.tasks.size() << " tasks, "
-            << computed << " computed\n";
+  std::cerr << "mpdem: ran " << path.string() << ": " << run.status << ", " << plan.tasks.size()
+            << " tasks, " << computed << " computed\n";
   return out;
 }
 

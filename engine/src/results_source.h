@@ -12,7 +12,8 @@
 namespace mpdem::engine {
 
 struct TaskResult {
-  std::string stage, label, kind, key, status;  // status as in the lock: computed|cached|failed|skipped
+  std::string stage, label, kind, key,
+      status;  // status as in the lock: computed|cached|failed|skipped
   Json summary = Json::object();
   std::filesystem::path artifact;  // published file; empty when not ok or not in the cache
 };
@@ -25,12 +26,13 @@ struct Results {
 };
 
 struct ResultsOptions {
-  std::string cache;         // --cache (else $MPDEM_CACHE, else .mpdem/)
-  int jobs = 1;              // parallel tasks when a manifest has to run
+  std::string cache;            // --cache (else $MPDEM_CACHE, else .mpdem/)
+  int jobs = 1;                 // parallel tasks when a manifest has to run
   bool need_artifacts = false;  // a lock: find each ok task's artifact in the cache
 };
 
 // Throws UserError when the file is neither a lock nor a manifest, or is invalid.
-Results LoadResults(const Registry& registry, const std::filesystem::path& path, const ResultsOptions& options);
+Results LoadResults(const Registry& registry, const std::filesystem::path& path,
+                    const ResultsOptions& options);
 
 }  // namespace mpdem::engine

@@ -13,3 +13,6 @@ foreach(t same_as_local_sleep same_as_local_pd crash_fails_alone killed_worker_t
   set_tests_properties(engine_mpi.${t} PROPERTIES ENVIRONMENT "${MPI_TEST_ENV}" TIMEOUT 300
                        RUN_SERIAL TRUE)
 endforeach()
+# The real executable under mpirun (needs `--executor mpi` wired into `mpdem run`).
+add_test(NAME engine_mpi.cli_run COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_cli_test.sh)
+set_tests_properties(engine_mpi.cli_run PROPERTIES ENVIRONMENT "${MPI_TEST_ENV}" TIMEOUT 120 RUN_SERIAL TRUE)

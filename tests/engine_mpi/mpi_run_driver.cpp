@@ -53,7 +53,10 @@ int main(int argc, char** argv) {
                        {"data_sha256", r.tasks[i].record.data_sha256},
                        {"host_pid", r.tasks[i].record.provenance.value("pid", -1L)},
                        {"error", r.tasks[i].error}});
-    std::cout << Json{{"status", r.status}, {"scheduler_pid", static_cast<long>(getpid())}, {"tasks", tasks}}.dump(1)
+    std::cout << Json{{"status", r.status},
+                      {"scheduler_pid", static_cast<long>(getpid())},
+                      {"tasks", tasks}}
+                     .dump(1)
               << "\n";
     return r.status == "ok" ? 0 : 1;
   } catch (const mpdem::UserError& e) {

@@ -133,6 +133,16 @@ void LpsKernel::ComputeForce(std::span<const double> y_span, std::span<double> f
   ThetaPass(y, threads);
   if (plastic()) ReturnPass(y, threads);
 
+  if (plastic()) {
+    if (broken_.empty()) ForcePass<true, false>(y, force.data(), threads); else ForcePass<true, true>(y, force.data(), threads);
+  } else {
+    if (broken_.empty()) ForcePass<false, false>(y, force.data(), threads); else ForcePass<false, true>(y, force.data(), threads);
+  }
+}
+
+template <bool kPlastic, bool kFracture>
+void LpsKernel::ForcePass(const double* y, double* f, int threads) const {
+  const Grain& g = grain_;
   const std::int64_t* off = g.offset.data();
   const std::int32_t* nb = g.neighbor.data();
   const double* len = g.bond_length_m.data();
@@ -142,10 +152,9 @@ void LpsKernel::ComputeForce(std::span<const double> y_span, std::span<double> f
   const double* edp = edp_.data();
   const std::int32_t* rev = reverse_.data();
   const std::uint8_t* broken = broken_.data();
-  const bool fracture = !broken_.empty(), plastic_state = plastic();
+  constexpr bool fracture = kFracture, plastic_state = kPlastic;
   const bool repulsion = material_.repulsion;
   const double cs_over_delta = c_short_ / g.horizon_m, cap = short_cap_m_;
-  double* f = force.data();
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (int i = 0; i < g.nodes; ++i) {
     const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
@@ -157,9 +166,9 @@ void LpsKernel::ComputeForce(std::span<const double> y_span, std::span<double> f
       const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
       const double e = r - len[b];
       double scalar = 0.0;  // (t_ij + t_ji) taper V_j
-      if (!fracture || !broken[b]) {
+      if (!fracture || !broken[b]) {  // compile-time true without fracture
         scalar = w[b] * ((ai + ab[2 * j]) * len[b] + (bi + ab[2 * j + 1]) * e);
-        if (plastic_state) scalar -= w[b] * (bi * edp[b] + ab[2 * j + 1] * edp[rev[b]]);
+        if constexpr (plastic_state) scalar -= w[b] * (bi * edp[b] + ab[2 * j + 1] * edp[rev[b]]);
       }
       if (repulsion) {
         const double dmin = std::min(0.9 * len[b], cap);

@@ -236,7 +236,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     std::fill(v.begin(), v.end(), 0.0);
 
     std::array<double, kPlates> reaction{};
-    double residual = 1e300;
+    double residual = 1e300, best_residual = 1e300, best_residual_ago = 1e300, checkpoint_residual = 1e300;
     bool converged = false;
     std::int64_t it = 0;
     for (; it < o.max_iterations; ++it) {
@@ -252,6 +252,14 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       if (residual < o.tolerance) {
         converged = true;
         break;
+      }
+      // Stalled relaxation (collapse, DESIGN 3.5): no halving of the best residual in 2000
+      // iterations ends the step as unconverged.
+      if (residual < best_residual) best_residual = residual;
+      if (it % 1000 == 0) {
+        if (it >= 3000 && best_residual > 0.5 * best_residual_ago) break;
+        best_residual_ago = checkpoint_residual;
+        checkpoint_residual = best_residual;
       }
       for (int k = 0; k < 3 * n; ++k) accel[k] = force[k] / mass[k / 3];
       // Damping from the Rayleigh quotient of the local diagonal stiffness (Kilic & Madenci):
@@ -308,9 +316,10 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       out.plate_force_N.push_back(plates.present[a] ? reaction[a] : 0.0);
     }
     out.strain.push_back(o.loading.max_rate() * travel_per_step * s / R);
-    out.strain_energy_J.push_back(energies.strain_J);
+    // Node-node repulsion is internal to the grain: it counts as strain energy.
+    out.strain_energy_J.push_back(energies.strain_J + energies.repulsion_J);
     out.plastic_dissipation_J.push_back(dissipation);
-    out.contact_energy_J.push_back(energies.repulsion_J + penalty_energy);
+    out.contact_energy_J.push_back(penalty_energy);
     out.external_work_J.push_back(work);
     out.iterations.push_back(it);
     out.residual.push_back(residual);

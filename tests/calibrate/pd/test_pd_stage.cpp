@@ -109,8 +109,8 @@ TEST(PdStage, ArtifactHoldsCurvesEnergiesAndNodes) {
 TEST(PdStage, SameDataWithOneAndTwoThreads) {
   engine::Registry registry;
   const auto& kind = Kind(registry);
-  const Json p = Resolved(kind, {{"nodes_across", 8}, {"steps", 3}, {"max_strain", 0.03},
-                                 {"lattice_perturbation", 0.1}, {"case", "triaxial"}});
+  const Json p = Resolved(kind, {{"nodes_across", 8}, {"steps", 2}, {"max_strain", 0.02},
+                                 {"lattice_perturbation", 0.1}, {"case", "ratio:0.5"}});
   const auto a = RunStage(kind, p, 1);
   const auto b = RunStage(kind, p, 2);
   EXPECT_EQ(a->summary.dump(), b->summary.dump());

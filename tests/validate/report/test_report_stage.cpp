@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -33,9 +34,13 @@ using validate::report::Base64Encode;
 // ---------------------------------------------------------------- base64 (RFC 4648 section 10)
 
 TEST(ReportBase64, Rfc4648TestVectors) {
-  const std::vector<std::pair<std::string, std::string>> vectors = {
-      {"", ""},         {"f", "Zg=="},         {"fo", "Zm8="},        {"foo", "Zm9v"},
-      {"foob", "Zm9vYg=="}, {"fooba", "Zm9vYmE="}, {"foobar", "Zm9vYmFy"}};
+  const std::vector<std::pair<std::string, std::string>> vectors = {{"", ""},
+                                                                    {"f", "Zg=="},
+                                                                    {"fo", "Zm8="},
+                                                                    {"foo", "Zm9v"},
+                                                                    {"foob", "Zm9vYg=="},
+                                                                    {"fooba", "Zm9vYmE="},
+                                                                    {"foobar", "Zm9vYmFy"}};
   for (const auto& [plain, encoded] : vectors) {
     EXPECT_EQ(Base64Encode(plain), encoded) << plain;
     EXPECT_EQ(Base64Decode(encoded), plain) << encoded;
@@ -50,8 +55,9 @@ TEST(ReportBase64, EveryByteRoundTrips) {
     const std::string part = bytes.substr(0, n);
     const std::string text = Base64Encode(part);
     EXPECT_EQ(text.size(), (n + 2) / 3 * 4);
-    EXPECT_EQ(text.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/="),
-              std::string::npos);
+    EXPECT_EQ(
+        text.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/="),
+        std::string::npos);
     EXPECT_EQ(Base64Decode(text), part);
   }
 }
@@ -127,22 +133,28 @@ struct Fixture {
     return *k;
   }
 
-  engine::InputArtifact Publish(const std::string& role, const std::string& kind, const std::string& label,
-                                const engine::ArtifactWriter& artifact, const Json& summary, const Json& params = {},
+  engine::InputArtifact Publish(const std::string& role, const std::string& kind,
+                                const std::string& label, const engine::ArtifactWriter& artifact,
+                                const Json& summary, const Json& params = {},
                                 const Json& input_keys = Json::object()) {
     engine::InputArtifact in;
-    in.key = std::string(64 - std::to_string(inputs[role].size()).size() - label.size(), 'a') + label +
-             std::to_string(inputs[role].size());
-    for (char& c : in.key)
-      if (!std::isxdigit(static_cast<unsigned char>(c))) c = 'b';
+    // Distinct 64-hex-digit keys whose first 16 digits differ (the provenance table shows those).
+    char prefix[17];
+    std::snprintf(
+        prefix, sizeof prefix, "%016zx",
+        std::hash<std::string>{}(role + "/" + label + "/" + std::to_string(inputs[role].size())));
+    in.key = std::string(prefix) + std::string(48, 'e');
     in.stage = label;
     in.label = label;
     in.kind = kind;
     in.version = 1;
     in.params = params;
     in.summary = summary;
-    const Json provenance = {{"code_version", "test"}, {"wall_seconds", 1.5}, {"cpu_seconds", 1.25},
-                             {"threads", 1},           {"inputs", input_keys}};
+    const Json provenance = {{"code_version", "test"},
+                             {"wall_seconds", 1.5},
+                             {"cpu_seconds", 1.25},
+                             {"threads", 1},
+                             {"inputs", input_keys}};
     in.file = engine::PublishArtifact(artifact, summary, provenance, dir / "cache", in.key).file;
     inputs[role].push_back(in);
     return in;
@@ -195,11 +207,12 @@ struct Fixture {
     w.WriteDoubles("relative_density", rho);
     w.WriteDoubles("ram_position_m", ram);
     w.WriteInts("phase", phase);
-    const Json summary = {{"grains", 50},
-                          {"max_relative_density", rho_peak},
-                          {"final_relative_density", rho.back()},
-                          {"max_axial_stress_Pa", peak},
-                          {"warnings", Json::array({"max contact strain 0.31 beyond the fitted range 0.3"})}};
+    const Json summary = {
+        {"grains", 50},
+        {"max_relative_density", rho_peak},
+        {"final_relative_density", rho.back()},
+        {"max_axial_stress_Pa", peak},
+        {"warnings", Json::array({"max contact strain 0.31 beyond the fitted range 0.3"})}};
     return Publish("compaction", "validate.die_compaction", label, w, summary);
   }
 
@@ -216,12 +229,14 @@ struct Fixture {
   void AddComparison(const engine::InputArtifact& compaction, bool pass) {
     engine::ArtifactWriter w;
     w.WriteDoubles("dummy", std::vector<double>{0.0});
-    const Json summary = {{"metrics", {{"density_rms_error", 0.04}, {"heckel_yield_pressure_Pa", 1.1e8}}},
-                          {"thresholds", {{"density_rms_error", 0.05}}},
-                          {"checks", {{"density_rms_error", pass}}},
-                          {"pass", pass}};
-    Publish("comparison", "validate.compare", "compare", w, summary, {{"reference", reference.string()}},
-            {{"compaction", compaction.key}});
+    // The schema of validate.compare: thresholds are named max_<metric>.
+    const Json summary = {
+        {"metrics", {{"density_rms_error", 0.06}, {"heckel_yield_pressure_Pa", 1.1e8}}},
+        {"thresholds", {{"max_density_rms_error", 0.05}}},
+        {"checks", {{"density_rms_error", pass}}},
+        {"pass", pass}};
+    Publish("comparison", "validate.compare", "compare", w, summary,
+            {{"reference", reference.string()}}, {{"compaction", compaction.key}});
   }
 
   Json Params(const Json& given = Json::object()) const {
@@ -264,11 +279,12 @@ bool IsPng(const std::string& bytes) {
 bool IsSvg(const std::string& text) {
   const auto root = text.find("<svg");
   const auto end = text.rfind("</svg>");
-  return root != std::string::npos && end != std::string::npos && end > root && text.find("<path") != std::string::npos;
+  return root != std::string::npos && end != std::string::npos && end > root &&
+         text.find("<path") != std::string::npos;
 }
 
-const std::vector<std::string> kAllPlots = {"contact_force", "fit_residuals", "density_stress", "heckel",
-                                            "stress_ratio"};
+const std::vector<std::string> kAllPlots = {"contact_force", "fit_residuals", "density_stress",
+                                            "heckel", "stress_ratio"};
 
 TEST(ReportStage, DrawsEveryPlotAndEmbedsItInBothDocuments) {
   Fixture f;
@@ -313,8 +329,13 @@ TEST(ReportStage, DrawsEveryPlotAndEmbedsItInBothDocuments) {
 
   // Item 6: parameter table with every fitted parameter, the correlation matrix, metrics with
   // pass/fail, provenance with the task keys; the reference's provenance label stays visible.
-  for (const char* text : {"95% interval", "Correlation matrix", "hertz_scale", "density_rms_error", "FAIL",
-                           "Provenance", "derived", "max contact strain 0.31"}) {
+  EXPECT_NE(md.find("| density_rms_error | 0.06 | ≤ 0.05 | FAIL |"), std::string::npos);
+  EXPECT_NE(
+      html.find(
+          "<td>density_rms_error</td><td>0.06</td><td>≤ 0.05</td><td class=\"FAIL\">FAIL</td>"),
+      std::string::npos);
+  for (const char* text : {"95% interval", "Correlation matrix", "hertz_scale", "Provenance",
+                           "derived", "max contact strain 0.31"}) {
     EXPECT_NE(html.find(text), std::string::npos) << text;
     EXPECT_NE(md.find(text), std::string::npos) << text;
   }
@@ -346,11 +367,13 @@ TEST(ReportStage, FilesSurviveTheHdf5ArtifactByteForByte) {
   f.AddReference();
   f.AddCompaction("dem", kYieldPressure_Pa);
   const auto out = f.Run(f.Params({{"reference", f.reference.string()}}));
-  const auto published = engine::PublishArtifact(out.artifact, out.summary, Json::object(), f.dir / "out", std::string(64, 'd'));
+  const auto published = engine::PublishArtifact(out.artifact, out.summary, Json::object(),
+                                                 f.dir / "out", std::string(64, 'd'));
   const engine::ArtifactReader r(published.file);
   int checked = 0;
   for (const auto& file : out.summary.at("files")) {
-    const std::string path = std::string(validate::report::kFilesGroup) + file.at("name").get<std::string>();
+    const std::string path =
+        std::string(validate::report::kFilesGroup) + file.at("name").get<std::string>();
     const auto stored = r.ReadStrings(path);
     ASSERT_EQ(stored.size(), 1u);
     const std::string encoding = r.ReadAttributeString(path, validate::report::kEncodingAttribute);
@@ -391,7 +414,8 @@ TEST(ReportStage, CurvesAloneDrawTheContactForcePlot) {
 TEST(ReportStage, BadInputsAreClearErrors) {
   Fixture f;
   EXPECT_THROW(f.Run(f.Params()), TaskError);  // no inputs at all
-  const auto check = f.Report().Check(f.Params({{"heckel_min_stress_Pa", 2e8}, {"heckel_max_stress_Pa", 1e8}}));
+  const auto check =
+      f.Report().Check(f.Params({{"heckel_min_stress_Pa", 2e8}, {"heckel_max_stress_Pa", 1e8}}));
   ASSERT_TRUE(check.has_value());
   EXPECT_EQ(check->rfind("heckel_max_stress_Pa", 0), 0u) << *check;
 

@@ -124,7 +124,13 @@ System::System(Options options, LawSetup law, Walls walls, std::vector<double> x
 double System::Mass(int i) const { return 1.0 / inv_mass_[i]; }
 
 double System::EffectiveStrain(double strain, float& strain_max, bool update) const {
-  if (update && strain > static_cast<double>(strain_max)) strain_max = static_cast<float>(strain);
+  if (update && strain > static_cast<double>(strain_max)) {
+    // Rounded down, so that on the loading branch strain >= eps_max and the virgin law is
+    // evaluated at exactly the current strain.
+    float stored = static_cast<float>(strain);
+    if (static_cast<double>(stored) > strain) stored = std::nextafter(stored, -1.0f);
+    strain_max = stored;
+  }
   const double e_max = strain_max;
   if (strain >= e_max) return strain;
   const double s = options_.unloading_stiffness_ratio;

@@ -25,7 +25,8 @@ std::string Base64Encode(std::string_view bytes) {
   // Every 3 input bytes (24 bits) become 4 characters of 6 bits each.
   for (; i + 3 <= bytes.size(); i += 3) {
     const unsigned v = (static_cast<unsigned char>(bytes[i]) << 16) |
-                       (static_cast<unsigned char>(bytes[i + 1]) << 8) | static_cast<unsigned char>(bytes[i + 2]);
+                       (static_cast<unsigned char>(bytes[i + 1]) << 8) |
+                       static_cast<unsigned char>(bytes[i + 2]);
     out += kAlphabet[(v >> 18) & 63];
     out += kAlphabet[(v >> 12) & 63];
     out += kAlphabet[(v >> 6) & 63];
@@ -38,7 +39,8 @@ std::string Base64Encode(std::string_view bytes) {
     out += kAlphabet[(v >> 12) & 63];
     out += "==";
   } else if (rest == 2) {
-    const unsigned v = (static_cast<unsigned char>(bytes[i]) << 16) | (static_cast<unsigned char>(bytes[i + 1]) << 8);
+    const unsigned v = (static_cast<unsigned char>(bytes[i]) << 16) |
+                       (static_cast<unsigned char>(bytes[i + 1]) << 8);
     out += kAlphabet[(v >> 18) & 63];
     out += kAlphabet[(v >> 12) & 63];
     out += kAlphabet[(v >> 6) & 63];
@@ -49,7 +51,8 @@ std::string Base64Encode(std::string_view bytes) {
 
 std::string Base64Decode(std::string_view text) {
   if (text.size() % 4 != 0)
-    throw std::invalid_argument("base64: length " + std::to_string(text.size()) + " is not a multiple of 4");
+    throw std::invalid_argument("base64: length " + std::to_string(text.size()) +
+                                " is not a multiple of 4");
   std::string out;
   out.reserve(text.size() / 4 * 3);
   for (std::size_t i = 0; i < text.size(); i += 4) {
@@ -66,7 +69,8 @@ std::string Base64Decode(std::string_view text) {
         d = kDecode[static_cast<unsigned char>(c)];
         // '=' may only end the text, and nothing but '=' may follow it.
         if (d < 0 || pad > 0)
-          throw std::invalid_argument("base64: invalid character at offset " + std::to_string(i + k));
+          throw std::invalid_argument("base64: invalid character at offset " +
+                                      std::to_string(i + k));
       }
       v = (v << 6) | static_cast<unsigned>(d);
     }

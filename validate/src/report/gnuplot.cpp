@@ -22,7 +22,8 @@ namespace fs = std::filesystem;
 TemporaryDirectory::TemporaryDirectory() {
   std::string pattern = (fs::temp_directory_path() / "mpdem-report-XXXXXX").string();
   if (!::mkdtemp(pattern.data()))
-    throw TaskError("report: cannot create a temporary directory " + pattern + ": " + std::strerror(errno));
+    throw TaskError("report: cannot create a temporary directory " + pattern + ": " +
+                    std::strerror(errno));
   path_ = pattern;
 }
 
@@ -69,7 +70,8 @@ Gnuplot::Gnuplot(fs::path work_dir) : work_dir_(std::move(work_dir)) {
     std::string log;
     const int status = Run(probe, &log);
     if (status == 127)
-      throw TaskError("report: cannot run gnuplot (install the Debian package gnuplot-nox): " + log);
+      throw TaskError("report: cannot run gnuplot (install the Debian package gnuplot-nox): " +
+                      log);
     if (status == 0) {
       png_terminal_ = terminal;
       return;
@@ -89,7 +91,8 @@ int Gnuplot::Run(const fs::path& script, std::string* log) const {
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
-  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path.c_str(),
+                                   O_WRONLY | O_CREAT | O_TRUNC, 0600);
   posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
   // A private HOME keeps a user's ~/.gnuplot out of the plots, and the C locale keeps '.' as
   // the decimal sign: the same inputs give the same files on every machine set-up.
@@ -117,13 +120,15 @@ int Gnuplot::Run(const fs::path& script, std::string* log) const {
   }
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0)
-    if (errno != EINTR) throw TaskError(std::string("report: waitpid(gnuplot): ") + std::strerror(errno));
+    if (errno != EINTR)
+      throw TaskError(std::string("report: waitpid(gnuplot): ") + std::strerror(errno));
   *log = ReadFile(log_path);
   if (WIFEXITED(status)) return WEXITSTATUS(status);
   return 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
 }
 
-std::vector<fs::path> Gnuplot::Render(const std::string& stem, const std::string& body, PlotSize size) const {
+std::vector<fs::path> Gnuplot::Render(const std::string& stem, const std::string& body,
+                                      PlotSize size) const {
   const fs::path png = work_dir_ / (stem + ".png"), svg = work_dir_ / (stem + ".svg");
   std::ostringstream script;
   const std::string dims = std::to_string(size.width_px) + "," + std::to_string(size.height_px);
@@ -141,11 +146,13 @@ std::vector<fs::path> Gnuplot::Render(const std::string& stem, const std::string
   std::string log;
   const int status = Run(script_path, &log);
   if (status != 0)
-    throw TaskError("report: gnuplot failed on plot '" + stem + "' (exit " + std::to_string(status) + "): " + log);
+    throw TaskError("report: gnuplot failed on plot '" + stem + "' (exit " +
+                    std::to_string(status) + "): " + log);
   for (const fs::path& p : {png, svg}) {
     std::error_code ec;
     if (!fs::exists(p, ec) || fs::file_size(p, ec) == 0)
-      throw TaskError("report: gnuplot wrote no " + p.filename().string() + " for plot '" + stem + "': " + log);
+      throw TaskError("report: gnuplot wrote no " + p.filename().string() + " for plot '" + stem +
+                      "': " + log);
   }
   return {png, svg};
 }

@@ -15,15 +15,16 @@ namespace mpdem::validate::report {
 
 // The loading branch (phase 0) of a compaction, as validate.compare uses it.
 struct Branch {
-  std::vector<double> stress_Pa, density, ratio;  // ratio = sigma_l / sigma_a (0 where sigma_a <= 0)
+  std::vector<double> stress_Pa, density,
+      ratio;  // ratio = sigma_l / sigma_a (0 where sigma_a <= 0)
 };
 Branch LoadingBranch(const CompactionInput& c);
 
 // Simulation vs reference at the reference stresses the loading branch reaches.
 struct Closeness {
-  int points = 0;                    // reference points compared
-  int points_outside = 0;            // reference points beyond the simulated stress range
-  double density_mean_error = 0.0;   // sim - ref (bias)
+  int points = 0;                   // reference points compared
+  int points_outside = 0;           // reference points beyond the simulated stress range
+  double density_mean_error = 0.0;  // sim - ref (bias)
   double density_rms_error = 0.0;
   double density_max_abs_error = 0.0;
   double density_max_error_at_Pa = 0.0;

@@ -29,8 +29,8 @@ struct ReportFile {
 
 // One drawn figure (PNG + SVG of the same script).
 struct PlotInfo {
-  int item = 0;         // issue 6's Report item (1..5)
-  std::string stem;     // file stem: <stem>.png, <stem>.svg
+  int item = 0;      // issue 6's Report item (1..5)
+  std::string stem;  // file stem: <stem>.png, <stem>.svg
   std::string title;
   std::string caption;  // what it shows, one or two sentences
 };
@@ -45,8 +45,10 @@ DrawnPlots DrawPlots(const ReportInputs& in, const ReportOptions& options, const
                      std::vector<ReportFile>* files);
 
 // index.html and summary.md embedding the plots, with item 6's tables.
-std::string WriteHtml(const ReportInputs& in, const ReportOptions& options, const DrawnPlots& drawn);
-std::string WriteMarkdown(const ReportInputs& in, const ReportOptions& options, const DrawnPlots& drawn);
+std::string WriteHtml(const ReportInputs& in, const ReportOptions& options,
+                      const DrawnPlots& drawn);
+std::string WriteMarkdown(const ReportInputs& in, const ReportOptions& options,
+                          const DrawnPlots& drawn);
 
 // The honest closeness statement (Markdown paragraphs, also shown in the HTML).
 std::vector<std::string> ClosenessStatements(const ReportInputs& in, const ReportOptions& options);

@@ -50,14 +50,16 @@ std::vector<Table> FitTables(const FitInput& f) {
   const Json& s = f.summary;
   const std::string who = f.origin.label;
   Table params{"Fitted parameters of " + who + " (law " + Pm(s, "law") + ")",
-               {"parameter", "value", "SE", "95% interval", "free", "at bound"}, {}};
+               {"parameter", "value", "SE", "95% interval", "free", "at bound"},
+               {}};
   if (s.contains("parameters") && s["parameters"].is_object())
     for (const std::string& name : ParameterOrder(s["parameters"])) {
       const Json& p = s["parameters"][name];
       std::string ci = "–";
       if (p.contains("ci95") && p["ci95"].is_array() && p["ci95"].size() == 2)
         ci = "[" + JsonCell(p["ci95"][0]) + ", " + JsonCell(p["ci95"][1]) + "]";
-      params.rows.push_back({name, Pm(p, "value"), Pm(p, "se"), ci, Pm(p, "free"), Pm(p, "at_bound")});
+      params.rows.push_back(
+          {name, Pm(p, "value"), Pm(p, "se"), ci, Pm(p, "free"), Pm(p, "at_bound")});
     }
   out.push_back(params);
   Table quality{"Fit quality of " + who, {"case", "points", "RMS (N)", "R²"}, {}};
@@ -66,18 +68,21 @@ std::vector<Table> FitTables(const FitInput& f) {
       quality.rows.push_back({it.key(), Pm(*it, "points"), Pm(*it, "rms_N"), Pm(*it, "r2")});
   quality.rows.push_back({"all", Pm(s, "residuals"), Pm(s, "rms_N"), Pm(s, "r2")});
   out.push_back(quality);
-  if (s.contains("free") && s.contains("correlation") && s["free"].is_array() && s["correlation"].is_array()) {
+  if (s.contains("free") && s.contains("correlation") && s["free"].is_array() &&
+      s["correlation"].is_array()) {
     Table corr{"Correlation matrix of the free parameters of " + who, {""}, {}};
     for (const auto& n : s["free"]) corr.header.push_back(JsonCell(n));
     for (std::size_t a = 0; a < s["correlation"].size() && a < s["free"].size(); ++a) {
       std::vector<std::string> row{JsonCell(s["free"][a])};
-      for (const auto& v : s["correlation"][a]) row.push_back(v.is_number() ? Fmt(v.get<double>(), 3) : JsonCell(v));
+      for (const auto& v : s["correlation"][a])
+        row.push_back(v.is_number() ? Fmt(v.get<double>(), 3) : JsonCell(v));
       corr.rows.push_back(row);
     }
     out.push_back(corr);
   }
   Table diag{"Solver diagnostics of " + who, {"quantity", "value"}, {}};
-  for (const char* k : {"identifiable", "condition_number", "cost", "sigma2", "termination", "iterations"})
+  for (const char* k :
+       {"identifiable", "condition_number", "cost", "sigma2", "termination", "iterations"})
     if (s.contains(k)) diag.rows.push_back({k, JsonCell(s[k])});
   out.push_back(diag);
   return out;
@@ -87,25 +92,42 @@ std::vector<Table> FitTables(const FitInput& f) {
 // pass/fail comes from "checks" ({NAME: bool} or {NAME: {"pass"}}) when the stage gives it.
 Table ComparisonTable(const ComparisonInput& c) {
   const Json& s = c.summary;
-  Table t{"Validation metrics of " + c.origin.label + " (overall: " +
-              (s.contains("pass") && s["pass"].is_boolean() ? (s["pass"].get<bool>() ? "PASS" : "FAIL") : "–") + ")",
-          {"metric", "value", "threshold", "pass"}, {}};
-  const Json metrics = s.contains("metrics") && s["metrics"].is_object() ? s["metrics"] : Json::object();
-  const Json thresholds = s.contains("thresholds") && s["thresholds"].is_object() ? s["thresholds"] : Json::object();
-  const Json checks = s.contains("checks") && s["checks"].is_object() ? s["checks"] : Json::object();
-  std::set<std::string> names;
-  for (auto it = metrics.begin(); it != metrics.end(); ++it) names.insert(it.key());
-  for (auto it = thresholds.begin(); it != thresholds.end(); ++it) names.insert(it.key());
-  for (const std::string& n : names) {
+  Table t{
+      "Validation metrics of " + c.origin.label + " (overall: " +
+          (s.contains("pass") && s["pass"].is_boolean() ? (s["pass"].get<bool>() ? "PASS" : "FAIL")
+                                                        : "–") +
+          ")",
+      {"metric", "value", "threshold", "pass"},
+      {}};
+  const Json metrics =
+      s.contains("metrics") && s["metrics"].is_object() ? s["metrics"] : Json::object();
+  const Json thresholds =
+      s.contains("thresholds") && s["thresholds"].is_object() ? s["thresholds"] : Json::object();
+  const Json checks =
+      s.contains("checks") && s["checks"].is_object() ? s["checks"] : Json::object();
+  // validate.compare names a metric's threshold "max_<metric>"; a plain "<metric>" key is read too.
+  auto threshold_of = [&](const std::string& n) -> const Json* {
+    for (const std::string& k : {"max_" + n, n})
+      if (thresholds.contains(k)) return &thresholds[k];
+    return nullptr;
+  };
+  std::set<std::string> shown_thresholds;
+  for (auto it = metrics.begin(); it != metrics.end(); ++it) {
+    const std::string& n = it.key();
     std::string pass = "–";
     if (checks.contains(n)) {
       const Json& ck = checks[n];
-      if (ck.is_boolean()) pass = ck.get<bool>() ? "pass" : "FAIL";
-      else if (ck.is_object() && ck.contains("pass") && ck["pass"].is_boolean()) pass = ck["pass"].get<bool>() ? "pass" : "FAIL";
+      if (ck.is_boolean())
+        pass = ck.get<bool>() ? "pass" : "FAIL";
+      else if (ck.is_object() && ck.contains("pass") && ck["pass"].is_boolean())
+        pass = ck["pass"].get<bool>() ? "pass" : "FAIL";
     }
-    t.rows.push_back({n, metrics.contains(n) ? JsonCell(metrics[n]) : "–",
-                      thresholds.contains(n) ? JsonCell(thresholds[n]) : "–", pass});
+    const Json* th = threshold_of(n);
+    if (th) shown_thresholds.insert(thresholds.contains("max_" + n) ? "max_" + n : n);
+    t.rows.push_back({n, JsonCell(*it), th ? "≤ " + JsonCell(*th) : "–", pass});
   }
+  for (auto it = thresholds.begin(); it != thresholds.end(); ++it)
+    if (!shown_thresholds.count(it.key())) t.rows.push_back({it.key(), "–", JsonCell(*it), "–"});
   return t;
 }
 
@@ -127,11 +149,13 @@ Table CompactionTable(const std::vector<CompactionInput>& cs) {
 }
 
 Table ProvenanceTable(const ReportInputs& in, const ReportOptions& options) {
-  Table t{"Provenance (task keys shortened to 16 hex digits)", {"role", "task", "kind", "key", "code version"}, {}};
+  Table t{"Provenance (task keys shortened to 16 hex digits)",
+          {"role", "task", "kind", "key", "code version"},
+          {}};
   if (options.include_timings) t.header.insert(t.header.end(), {"wall (s)", "CPU (s)", "threads"});
   auto add = [&](const Origin& o) {
-    std::vector<std::string> row{o.role, o.label, o.kind + " v" + std::to_string(o.version), ShortKey(o.key),
-                                 o.code_version.empty() ? "–" : o.code_version};
+    std::vector<std::string> row{o.role, o.label, o.kind + " v" + std::to_string(o.version),
+                                 ShortKey(o.key), o.code_version.empty() ? "–" : o.code_version};
     if (options.include_timings) {
       row.push_back(o.wall_seconds ? Fmt(*o.wall_seconds, 4) : "–");
       row.push_back(o.cpu_seconds ? Fmt(*o.cpu_seconds, 4) : "–");
@@ -143,7 +167,8 @@ Table ProvenanceTable(const ReportInputs& in, const ReportOptions& options) {
   for (const auto& f : in.fits) add(f.origin);
   for (const auto& c : in.compactions) add(c.origin);
   for (const auto& c : in.comparisons) add(c.origin);
-  std::vector<std::string> self{"(this report)", "report", "report", ShortKey(options.task_key), options.code_version};
+  std::vector<std::string> self{"(this report)", "report", "report", ShortKey(options.task_key),
+                                options.code_version};
   if (options.include_timings) self.insert(self.end(), {"–", "–", "–"});
   t.rows.push_back(self);
   return t;
@@ -162,11 +187,16 @@ std::vector<Table> AllTables(const ReportInputs& in, const ReportOptions& option
 std::string Html(const std::string& s) {
   std::string o;
   for (char c : s) {
-    if (c == '<') o += "&lt;";
-    else if (c == '>') o += "&gt;";
-    else if (c == '&') o += "&amp;";
-    else if (c == '"') o += "&quot;";
-    else o += c;
+    if (c == '<')
+      o += "&lt;";
+    else if (c == '>')
+      o += "&gt;";
+    else if (c == '&')
+      o += "&amp;";
+    else if (c == '"')
+      o += "&quot;";
+    else
+      o += c;
   }
   return o;
 }
@@ -174,9 +204,12 @@ std::string Html(const std::string& s) {
 std::string MdCell(const std::string& s) {
   std::string o;
   for (char c : s) {
-    if (c == '|') o += "\\|";
-    else if (c == '\n') o += ' ';
-    else o += c;
+    if (c == '|')
+      o += "\\|";
+    else if (c == '\n')
+      o += ' ';
+    else
+      o += c;
   }
   return o;
 }
@@ -217,12 +250,14 @@ std::string Percent(double rel) { return (rel >= 0 ? "+" : "") + Fmt(100 * rel, 
 std::vector<std::string> ClosenessStatements(const ReportInputs& in, const ReportOptions& options) {
   std::vector<std::string> out;
   if (in.compactions.empty()) {
-    out.push_back("No die compaction was given to this report, so it makes no statement about the MCC data.");
+    out.push_back(
+        "No die compaction was given to this report, so it makes no statement about the MCC data.");
     return out;
   }
   if (!in.reference) {
-    out.push_back("No reference curve was given (parameter `reference`, or a `comparison` input whose "
-                  "`reference` names a file), so the simulation is shown without the MCC data.");
+    out.push_back(
+        "No reference curve was given (parameter `reference`, or a `comparison` input whose "
+        "`reference` names a file), so the simulation is shown without the MCC data.");
     return out;
   }
   const ReferenceCurve& ref = *in.reference;
@@ -230,56 +265,70 @@ std::vector<std::string> ClosenessStatements(const ReportInputs& in, const Repor
   for (const CompactionInput& c : in.compactions) {
     std::ostringstream s;
     const Closeness k = Compare(c, ref);
-    s << "**" << c.origin.label << "** against the " << ref.label << " MCC reference (" << ref.file.filename().string()
-      << "): ";
+    s << "**" << c.origin.label << "** against the " << ref.label << " MCC reference ("
+      << ref.file.filename().string() << "): ";
     if (k.points == 0) {
-      s << "no reference point lies inside the simulated stress range, so the curves cannot be compared.";
+      s << "no reference point lies inside the simulated stress range, so the curves cannot be "
+           "compared.";
       out.push_back(s.str());
       continue;
     }
-    s << "at the " << k.points << " reference stresses inside the simulated range the simulated relative density is "
-      << (k.density_mean_error >= 0 ? "higher" : "lower") << " by " << Fmt(std::abs(k.density_mean_error), 3)
-      << " on average (RMS " << Fmt(k.density_rms_error, 3) << ", largest " << Fmt(k.density_max_abs_error, 3)
-      << " at " << Fmt(k.density_max_error_at_Pa * 1e-6, 4) << " MPa)";
+    s << "at the " << k.points
+      << " reference stresses inside the simulated range the simulated relative density is "
+      << (k.density_mean_error >= 0 ? "higher" : "lower") << " by "
+      << Fmt(std::abs(k.density_mean_error), 3) << " on average (RMS "
+      << Fmt(k.density_rms_error, 3) << ", largest " << Fmt(k.density_max_abs_error, 3) << " at "
+      << Fmt(k.density_max_error_at_Pa * 1e-6, 4) << " MPa)";
     if (k.points_outside > 0)
-      s << "; " << k.points_outside << " reference point(s) lie beyond the simulated stress range and are not compared";
+      s << "; " << k.points_outside
+        << " reference point(s) lie beyond the simulated stress range and are not compared";
     s << ". ";
     const auto heckel = HeckelOf(c, options.heckel_lo_Pa, options.heckel_hi_Pa);
     if (heckel && ref_heckel)
-      s << "Heckel yield pressure (" << Fmt(options.heckel_lo_Pa * 1e-6, 4) << "–" << Fmt(options.heckel_hi_Pa * 1e-6, 4)
-        << " MPa): simulated " << Fmt(heckel->yield_pressure_Pa * 1e-6, 4) << " MPa, reference "
+      s << "Heckel yield pressure (" << Fmt(options.heckel_lo_Pa * 1e-6, 4) << "–"
+        << Fmt(options.heckel_hi_Pa * 1e-6, 4) << " MPa): simulated "
+        << Fmt(heckel->yield_pressure_Pa * 1e-6, 4) << " MPa, reference "
         << Fmt(ref_heckel->yield_pressure_Pa * 1e-6, 4) << " MPa ("
         << Percent(heckel->yield_pressure_Pa / ref_heckel->yield_pressure_Pa - 1) << "). ";
     else
-      s << "The Heckel yield pressure could not be fitted on both curves in " << Fmt(options.heckel_lo_Pa * 1e-6, 4)
-        << "–" << Fmt(options.heckel_hi_Pa * 1e-6, 4) << " MPa. ";
+      s << "The Heckel yield pressure could not be fitted on both curves in "
+        << Fmt(options.heckel_lo_Pa * 1e-6, 4) << "–" << Fmt(options.heckel_hi_Pa * 1e-6, 4)
+        << " MPa. ";
     if (k.ratio_points > 0)
-      s << "Lateral/axial stress ratio: the simulation is " << (k.ratio_mean_error >= 0 ? "higher" : "lower") << " by "
-        << Fmt(std::abs(k.ratio_mean_error), 3) << " on average (RMS " << Fmt(k.ratio_rms_error, 3) << "). ";
+      s << "Lateral/axial stress ratio: the simulation is "
+        << (k.ratio_mean_error >= 0 ? "higher" : "lower") << " by "
+        << Fmt(std::abs(k.ratio_mean_error), 3) << " on average (RMS " << Fmt(k.ratio_rms_error, 3)
+        << "). ";
     // The verdict of validate.compare on this run, when one was given.
     for (const ComparisonInput& cmp : in.comparisons) {
       bool mine = false;
       for (auto it = cmp.origin.input_keys.begin(); it != cmp.origin.input_keys.end(); ++it)
         mine = mine || (it->is_string() && it->get<std::string>() == c.origin.key);
       if (!mine || !cmp.summary.contains("pass") || !cmp.summary["pass"].is_boolean()) continue;
-      s << "`validate.compare` (" << cmp.origin.label << "): **" << (cmp.summary["pass"].get<bool>() ? "PASS" : "FAIL")
-        << "** against its thresholds.";
+      s << "`validate.compare` (" << cmp.origin.label << "): **"
+        << (cmp.summary["pass"].get<bool>() ? "PASS" : "FAIL") << "** against its thresholds.";
     }
     out.push_back(s.str());
   }
-  out.push_back("The reference is labelled as data/mcc/README.md says: it is a published Drucker–Prager cap "
-                "calibration of Avicel PH-102 (\"derived\": uniaxial strain, frictionless die, elastic strains "
-                "neglected; \"tabulated\": read from the calibration's tables), not a measurement. The DEM die has "
-                "wall friction and its grains start from their own fill density, so differences at low stress partly "
-                "reflect the set-up. A miss is a finding of the model, not a number to tune away.");
+  out.push_back(
+      "The reference is labelled as data/mcc/README.md says: it is a published Drucker–Prager cap "
+      "calibration of Avicel PH-102 (\"derived\": uniaxial strain, frictionless die, elastic "
+      "strains "
+      "neglected; \"tabulated\": read from the calibration's tables), not a measurement. The DEM "
+      "die has "
+      "wall friction and its grains start from their own fill density, so differences at low "
+      "stress partly "
+      "reflect the set-up. A miss is a finding of the model, not a number to tune away.");
   return out;
 }
 
-std::string WriteMarkdown(const ReportInputs& in, const ReportOptions& options, const DrawnPlots& drawn) {
+std::string WriteMarkdown(const ReportInputs& in, const ReportOptions& options,
+                          const DrawnPlots& drawn) {
   std::ostringstream o;
   o << "# " << options.title << "\n\n";
-  o << "Inputs: " << in.curves.size() << " plate-curve artifact(s), " << in.fits.size() << " fit(s), "
-    << in.compactions.size() << " die compaction(s), " << in.comparisons.size() << " comparison(s).\n\n";
+  o << "Inputs: " << in.curves.size() << " plate-curve artifact(s), " << in.fits.size()
+    << " fit(s), " << in.compactions.size() << " die compaction(s), " << in.comparisons.size()
+    << " comparison(s).\n\n";
   o << "## How close the chain comes to the MCC data\n\n";
   for (const std::string& p : ClosenessStatements(in, options)) o << p << "\n\n";
   const auto warnings = Warnings(in);
@@ -290,8 +339,8 @@ std::string WriteMarkdown(const ReportInputs& in, const ReportOptions& options, 
   }
   o << "## Plots\n\n";
   for (const PlotInfo& p : drawn.plots)
-    o << "### " << p.item << ". " << p.title << "\n\n![" << p.title << "](" << p.stem << ".png)\n\n" << p.caption
-      << " Vector version: [" << p.stem << ".svg](" << p.stem << ".svg).\n\n";
+    o << "### " << p.item << ". " << p.title << "\n\n![" << p.title << "](" << p.stem << ".png)\n\n"
+      << p.caption << " Vector version: [" << p.stem << ".svg](" << p.stem << ".svg).\n\n";
   if (!drawn.not_drawn.empty()) {
     o << "Not drawn:\n\n";
     for (const auto& n : drawn.not_drawn) o << "- " << n << "\n";
@@ -314,18 +363,24 @@ std::string WriteMarkdown(const ReportInputs& in, const ReportOptions& options, 
   return o.str();
 }
 
-std::string WriteHtml(const ReportInputs& in, const ReportOptions& options, const DrawnPlots& drawn) {
+std::string WriteHtml(const ReportInputs& in, const ReportOptions& options,
+                      const DrawnPlots& drawn) {
   std::ostringstream o;
-  o << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" << Html(options.title)
-    << "</title>\n<style>\nbody{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;line-height:1.4}\n"
-       "img{max-width:100%;border:1px solid #ccc}\ntable{border-collapse:collapse;margin:0.5em 0 1.5em}\n"
+  o << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>"
+    << Html(options.title)
+    << "</title>\n<style>\nbody{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 "
+       "1em;line-height:1.4}\n"
+       "img{max-width:100%;border:1px solid #ccc}\ntable{border-collapse:collapse;margin:0.5em 0 "
+       "1.5em}\n"
        "th,td{border:1px solid #bbb;padding:0.2em 0.6em;text-align:left}\nth{background:#eee}\n"
        "td.FAIL{color:#b00;font-weight:bold}\n</style>\n</head>\n<body>\n";
   o << "<h1>" << Html(options.title) << "</h1>\n";
-  o << "<p>Inputs: " << in.curves.size() << " plate-curve artifact(s), " << in.fits.size() << " fit(s), "
-    << in.compactions.size() << " die compaction(s), " << in.comparisons.size() << " comparison(s).</p>\n";
+  o << "<p>Inputs: " << in.curves.size() << " plate-curve artifact(s), " << in.fits.size()
+    << " fit(s), " << in.compactions.size() << " die compaction(s), " << in.comparisons.size()
+    << " comparison(s).</p>\n";
   o << "<h2>How close the chain comes to the MCC data</h2>\n";
-  for (const std::string& p : ClosenessStatements(in, options)) o << "<p>" << InlineHtml(p) << "</p>\n";
+  for (const std::string& p : ClosenessStatements(in, options))
+    o << "<p>" << InlineHtml(p) << "</p>\n";
   const auto warnings = Warnings(in);
   if (!warnings.empty()) {
     o << "<h2>Warnings of the upstream tasks</h2>\n<ul>\n";
@@ -334,9 +389,9 @@ std::string WriteHtml(const ReportInputs& in, const ReportOptions& options, cons
   }
   o << "<h2>Plots</h2>\n";
   for (const PlotInfo& p : drawn.plots)
-    o << "<h3>" << p.item << ". " << Html(p.title) << "</h3>\n<figure>\n<img src=\"" << p.stem << ".png\" alt=\""
-      << Html(p.title) << "\">\n<figcaption>" << Html(p.caption) << " <a href=\"" << p.stem
-      << ".svg\">SVG</a></figcaption>\n</figure>\n";
+    o << "<h3>" << p.item << ". " << Html(p.title) << "</h3>\n<figure>\n<img src=\"" << p.stem
+      << ".png\" alt=\"" << Html(p.title) << "\">\n<figcaption>" << Html(p.caption) << " <a href=\""
+      << p.stem << ".svg\">SVG</a></figcaption>\n</figure>\n";
   if (!drawn.not_drawn.empty()) {
     o << "<p>Not drawn:</p>\n<ul>\n";
     for (const auto& n : drawn.not_drawn) o << "<li>" << Html(n) << "</li>\n";
@@ -349,7 +404,8 @@ std::string WriteHtml(const ReportInputs& in, const ReportOptions& options, cons
     o << "</tr>\n";
     for (const auto& r : t.rows) {
       o << "<tr>";
-      for (const auto& c : r) o << (c == "FAIL" ? "<td class=\"FAIL\">" : "<td>") << Html(c) << "</td>";
+      for (const auto& c : r)
+        o << (c == "FAIL" ? "<td class=\"FAIL\">" : "<td>") << Html(c) << "</td>";
       o << "</tr>\n";
     }
     o << "</table>\n";

@@ -18,7 +18,8 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-Origin MakeOrigin(const std::string& role, const engine::InputArtifact& in, const engine::ArtifactReader& reader) {
+Origin MakeOrigin(const std::string& role, const engine::InputArtifact& in,
+                  const engine::ArtifactReader& reader) {
   Origin o;
   o.role = role;
   o.stage = in.stage;
@@ -27,23 +28,30 @@ Origin MakeOrigin(const std::string& role, const engine::InputArtifact& in, cons
   o.key = in.key;
   o.version = in.version;
   const Json prov = reader.Provenance();
-  if (prov.contains("code_version") && prov["code_version"].is_string()) o.code_version = prov["code_version"];
-  if (prov.contains("wall_seconds") && prov["wall_seconds"].is_number()) o.wall_seconds = prov["wall_seconds"].get<double>();
-  if (prov.contains("cpu_seconds") && prov["cpu_seconds"].is_number()) o.cpu_seconds = prov["cpu_seconds"].get<double>();
-  if (prov.contains("threads") && prov["threads"].is_number_integer()) o.threads = prov["threads"].get<int>();
+  if (prov.contains("code_version") && prov["code_version"].is_string())
+    o.code_version = prov["code_version"];
+  if (prov.contains("wall_seconds") && prov["wall_seconds"].is_number())
+    o.wall_seconds = prov["wall_seconds"].get<double>();
+  if (prov.contains("cpu_seconds") && prov["cpu_seconds"].is_number())
+    o.cpu_seconds = prov["cpu_seconds"].get<double>();
+  if (prov.contains("threads") && prov["threads"].is_number_integer())
+    o.threads = prov["threads"].get<int>();
   o.input_keys = prov.contains("inputs") ? prov["inputs"] : Json::object();
   return o;
 }
 
-const std::vector<engine::InputArtifact>& Role(const engine::StageContext& ctx, const std::string& role) {
+const std::vector<engine::InputArtifact>& Role(const engine::StageContext& ctx,
+                                               const std::string& role) {
   static const std::vector<engine::InputArtifact> kNone;
   auto it = ctx.inputs.find(role);
   return it == ctx.inputs.end() ? kNone : it->second;
 }
 
-std::vector<double> ReadSeries(const engine::ArtifactReader& r, const std::string& name, std::size_t* n) {
+std::vector<double> ReadSeries(const engine::ArtifactReader& r, const std::string& name,
+                               std::size_t* n) {
   if (!r.Has(name))
-    throw TaskError(r.file().string() + ": not a die-compaction artifact (no dataset '" + name + "')");
+    throw TaskError(r.file().string() + ": not a die-compaction artifact (no dataset '" + name +
+                    "')");
   std::vector<double> v = r.ReadDoubles(name);
   if (*n == 0) *n = v.size();
   if (v.size() != *n)
@@ -58,20 +66,23 @@ FitInput ReadFit(const engine::InputArtifact& in) {
   f.origin = MakeOrigin("fit", in, r);
   f.summary = r.Summary();
   const std::string where = r.file().string();
-  if (!r.Has("case_names")) throw TaskError(where + ": not a fit artifact (no dataset 'case_names')");
+  if (!r.Has("case_names"))
+    throw TaskError(where + ": not a fit artifact (no dataset 'case_names')");
   for (const std::string& name : r.ReadStrings("case_names")) {
     FitCase c;
     c.name = name;
     const std::string g = "cases/" + name + "/";
     std::vector<std::size_t> dims;
     c.force_data_N = r.ReadDoubles(g + "force_data_N", &dims);
-    if (dims.size() != 2) throw TaskError(where + ": " + g + "force_data_N must be [rows x groups]");
+    if (dims.size() != 2)
+      throw TaskError(where + ": " + g + "force_data_N must be [rows x groups]");
     c.rows = dims[0];
     c.groups = dims[1];
     auto same_shape = [&](const std::string& ds) {
       std::vector<std::size_t> d;
       std::vector<double> v = r.ReadDoubles(g + ds, &d);
-      if (d != dims) throw TaskError(where + ": " + g + ds + " must have the shape of force_data_N");
+      if (d != dims)
+        throw TaskError(where + ": " + g + ds + " must have the shape of force_data_N");
       return v;
     };
     c.force_model_N = same_shape("force_model_N");
@@ -79,8 +90,10 @@ FitInput ReadFit(const engine::InputArtifact& in) {
     c.loading_strain = r.ReadDoubles(g + "loading_strain");
     const std::vector<std::int64_t> used = r.ReadInts(g + "used");
     const std::vector<std::int64_t> group_of_plate = r.ReadInts(g + "group_of_plate");
-    if (c.loading_strain.size() != c.rows || used.size() != c.rows || group_of_plate.size() != calibrate::kPlates)
-      throw TaskError(where + ": " + g + "loading_strain/used must be [rows] and group_of_plate [12]");
+    if (c.loading_strain.size() != c.rows || used.size() != c.rows ||
+        group_of_plate.size() != calibrate::kPlates)
+      throw TaskError(where + ": " + g +
+                      "loading_strain/used must be [rows] and group_of_plate [12]");
     for (std::int64_t u : used) c.used.push_back(u != 0);
     c.group_plates.assign(c.groups, {});
     for (int a = 0; a < calibrate::kPlates; ++a) {
@@ -104,7 +117,8 @@ CompactionInput ReadCompaction(const engine::InputArtifact& in) {
   c.unloading.assign(n, false);
   if (r.Has("phase")) {
     const std::vector<std::int64_t> phase = r.ReadInts("phase");
-    if (phase.size() != n) throw TaskError(r.file().string() + ": dataset 'phase' must have one entry per output step");
+    if (phase.size() != n)
+      throw TaskError(r.file().string() + ": dataset 'phase' must have one entry per output step");
     for (std::size_t i = 0; i < n; ++i) c.unloading[i] = phase[i] != 0;
   } else {
     // Without a phase marker the peak axial stress separates loading from unloading.
@@ -130,14 +144,17 @@ ReferenceCurve ReadReferenceCsv(const fs::path& file) {
   ref.label = "reference";
   for (const std::string& line : table.comments) {
     // The provenance label is part of the file (data/mcc/README.md): keep it visible.
-    std::string text = line.substr(line.find_first_not_of("# \t") == std::string::npos ? line.size()
-                                                                                    : line.find_first_not_of("# \t"));
+    std::string text = line.substr(line.find_first_not_of("# \t") == std::string::npos
+                                       ? line.size()
+                                       : line.find_first_not_of("# \t"));
     std::string upper = text;
     for (char& c : upper) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
     if (ref.description.empty()) ref.description = text;
     if (ref.label == "reference") {
-      if (upper.find("DERIVED") != std::string::npos) ref.label = "derived";
-      else if (upper.find("TABULATED") != std::string::npos) ref.label = "tabulated";
+      if (upper.find("DERIVED") != std::string::npos)
+        ref.label = "derived";
+      else if (upper.find("TABULATED") != std::string::npos)
+        ref.label = "tabulated";
     }
   }
   try {

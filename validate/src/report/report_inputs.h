@@ -65,7 +65,8 @@ struct ReferenceCurve {
   std::filesystem::path file;
   std::string label;        // "derived", "tabulated" or "reference" when the file says neither
   std::string description;  // first comment line
-  std::vector<double> axial_stress_Pa, relative_density, radial_to_axial_ratio;  // ratio: NaN if absent
+  std::vector<double> axial_stress_Pa, relative_density,
+      radial_to_axial_ratio;  // ratio: NaN if absent
 };
 
 struct ReportInputs {

@@ -29,11 +29,16 @@ class ReportStage final : public engine::StageKind {
   std::string name() const override { return "report"; }
   int version() const override { return 1; }
   std::string doc() const override {
-    return "Plots (PNG and SVG, drawn with gnuplot) and index.html + summary.md that embed them: contact force vs "
-           "plate position (PD points, fitted law lines), relative density vs axial stress, Heckel plot, "
-           "lateral/axial stress ratio, fit residuals, and tables of fitted parameters (SE, 95% intervals, "
-           "correlations), validation metrics with pass/fail and provenance. Every input role is optional; plots "
-           "whose inputs are absent are listed as not drawn. The files are stored in the artifact under "
+    return "Plots (PNG and SVG, drawn with gnuplot) and index.html + summary.md that embed them: "
+           "contact force vs "
+           "plate position (PD points, fitted law lines), relative density vs axial stress, Heckel "
+           "plot, "
+           "lateral/axial stress ratio, fit residuals, and tables of fitted parameters (SE, 95% "
+           "intervals, "
+           "correlations), validation metrics with pass/fail and provenance. Every input role is "
+           "optional; plots "
+           "whose inputs are absent are listed as not drawn. The files are stored in the artifact "
+           "under "
            "files/<name> (encoding base64 or utf-8); `mpdem report` writes them out.";
   }
   std::vector<ParamSpec> params() const override {
@@ -49,8 +54,9 @@ class ReportStage final : public engine::StageKind {
     reference.type = ParamType::kFile;
     reference.default_value = nullptr;
     reference.nullable = true;
-    reference.doc = "die-compaction reference CSV (axial_stress_Pa, relative_density, radial_to_axial_ratio); "
-                    "null: the `reference` of the comparison input";
+    reference.doc =
+        "die-compaction reference CSV (axial_stress_Pa, relative_density, radial_to_axial_ratio); "
+        "null: the `reference` of the comparison input";
     v.push_back(reference);
     for (const char* which : {"min", "max"}) {
       ParamSpec h;
@@ -69,8 +75,10 @@ class ReportStage final : public engine::StageKind {
     timings.name = "include_timings";
     timings.type = ParamType::kBool;
     timings.default_value = true;
-    timings.doc = "show upstream wall/CPU seconds in the provenance table (they change when a task is recomputed, "
-                  "and so does this artifact's data_sha256)";
+    timings.doc =
+        "show upstream wall/CPU seconds in the provenance table (they change when a task is "
+        "recomputed, "
+        "and so does this artifact's data_sha256)";
     v.push_back(timings);
     return v;
   }
@@ -84,16 +92,20 @@ class ReportStage final : public engine::StageKind {
       s.doc = std::move(doc);
       return s;
     };
-    return {role("curves", {"pd.plate_confinement", "import.plate_curves"}, "plate curves (drawn when no fit is given)"),
-            role("fit", {"calibrate.multipoint_fit"}, "multipoint fits: law vs PD curves, residuals, parameter tables"),
-            role("compaction", {"validate.die_compaction"}, "die compactions: density, Heckel and stress-ratio plots"),
-            role("comparison", {"validate.compare"}, "comparisons with the MCC data: metrics and pass/fail")};
+    return {role("curves", {"pd.plate_confinement", "import.plate_curves"},
+                 "plate curves (drawn when no fit is given)"),
+            role("fit", {"calibrate.multipoint_fit"},
+                 "multipoint fits: law vs PD curves, residuals, parameter tables"),
+            role("compaction", {"validate.die_compaction"},
+                 "die compactions: density, Heckel and stress-ratio plots"),
+            role("comparison", {"validate.compare"},
+                 "comparisons with the MCC data: metrics and pass/fail")};
   }
   std::optional<std::string> Check(const Json& params) const override {
     const Json &lo = params.at("heckel_min_stress_Pa"), &hi = params.at("heckel_max_stress_Pa");
     if (lo.is_number() && hi.is_number() && !(hi.get<double>() > lo.get<double>()))
-      return "heckel_max_stress_Pa: must exceed heckel_min_stress_Pa (" + report::Fmt(hi.get<double>()) +
-             " <= " + report::Fmt(lo.get<double>()) + ")";
+      return "heckel_max_stress_Pa: must exceed heckel_min_stress_Pa (" +
+             report::Fmt(hi.get<double>()) + " <= " + report::Fmt(lo.get<double>()) + ")";
     return std::nullopt;
   }
 
@@ -106,13 +118,15 @@ class ReportStage final : public engine::StageKind {
 
     const report::ReportInputs in = report::ReadReportInputs(ctx);
     if (in.curves.empty() && in.fits.empty() && in.compactions.empty() && in.comparisons.empty())
-      throw TaskError("report: no inputs (give at least one of the roles curves, fit, compaction, comparison)");
+      throw TaskError(
+          "report: no inputs (give at least one of the roles curves, fit, compaction, comparison)");
     // The Heckel window: this stage's, else the comparison's (so that the drawn lines are the
     // ones the comparison's yield pressures come from), else validate.compare's default.
     auto window = [&](const char* name, double fallback) {
       if (ctx.params.at(name).is_number()) return ctx.params.at(name).get<double>();
       for (const report::ComparisonInput& c : in.comparisons)
-        if (c.params.contains(name) && c.params[name].is_number()) return c.params[name].get<double>();
+        if (c.params.contains(name) && c.params[name].is_number())
+          return c.params[name].get<double>();
       return fallback;
     };
     options.heckel_lo_Pa = window("heckel_min_stress_Pa", 40e6);
@@ -126,13 +140,15 @@ class ReportStage final : public engine::StageKind {
     std::vector<report::ReportFile> files;
     const report::DrawnPlots drawn = report::DrawPlots(in, options, gnuplot, &files);
     files.push_back({"index.html", "text/html", report::WriteHtml(in, options, drawn), false});
-    files.push_back({"summary.md", "text/markdown", report::WriteMarkdown(in, options, drawn), false});
+    files.push_back(
+        {"summary.md", "text/markdown", report::WriteMarkdown(in, options, drawn), false});
 
     Json listed = Json::array();
     for (const report::ReportFile& f : files) {
       const std::string path = std::string(report::kFilesGroup) + f.name;
       ctx.artifact.WriteStrings(path, {f.binary ? report::Base64Encode(f.content) : f.content});
-      ctx.artifact.SetAttribute(path, report::kEncodingAttribute, std::string(f.binary ? "base64" : "utf-8"));
+      ctx.artifact.SetAttribute(path, report::kEncodingAttribute,
+                                std::string(f.binary ? "base64" : "utf-8"));
       ctx.artifact.SetAttribute(path, report::kMediaTypeAttribute, f.media_type);
       listed.push_back({{"name", f.name},
                         {"encoding", f.binary ? "base64" : "utf-8"},
@@ -141,12 +157,16 @@ class ReportStage final : public engine::StageKind {
     }
     Json plots = Json::array();
     for (const report::PlotInfo& p : drawn.plots)
-      plots.push_back({{"item", p.item}, {"png", p.stem + ".png"}, {"svg", p.stem + ".svg"}, {"title", p.title}});
+      plots.push_back({{"item", p.item},
+                       {"png", p.stem + ".png"},
+                       {"svg", p.stem + ".svg"},
+                       {"title", p.title}});
     Json reference = nullptr;
     if (in.reference)
-      reference = {{"file", in.reference->file.filename().string()}, {"label", in.reference->label}};
-    ctx.log.Info("report: " + std::to_string(drawn.plots.size()) + " plots (" + gnuplot.png_terminal() + "), " +
-                 std::to_string(files.size()) + " files");
+      reference = {{"file", in.reference->file.filename().string()},
+                   {"label", in.reference->label}};
+    ctx.log.Info("report: " + std::to_string(drawn.plots.size()) + " plots (" +
+                 gnuplot.png_terminal() + "), " + std::to_string(files.size()) + " files");
     for (const auto& n : drawn.not_drawn) ctx.log.Info("report: not drawn: " + n);
     return {{"title", options.title},
             {"files", listed},

@@ -86,6 +86,8 @@ class LpsKernel {
   void ThetaPass(const double* y, int threads);
   void ReturnPass(const double* y, int threads);  // plastic s_i, A_i, B_i
   void ElasticCoefficients();
+  template <bool kPlastic, bool kFracture>
+  void ForcePass(const double* y, double* force, int threads) const;  // pass 2, gather form
 
   const Grain& grain_;
   LpsMaterial material_;
