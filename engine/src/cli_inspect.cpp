@@ -215,12 +215,6 @@ std::string CsvString(const std::string& s) {
   return out + "\"";
 }
 
-std::string AttrJsonValue(const AttributeValue& v) {
-  if (const auto* d = std::get_if<double>(&v)) return Json(*d).dump();
-  if (const auto* i = std::get_if<std::int64_t>(&v)) return Json(*i).dump();
-  return Json(std::get<std::string>(v)).dump();
-}
-
 void ExportCsv(const ArtifactReader& in, const std::string& dataset, std::ostream& out) {
   if (!dataset.empty()) {
     if (!in.Has(dataset)) throw UserError(in.file().string() + ": no dataset '" + dataset + "'");

@@ -80,7 +80,9 @@ TEST(Scheduler, RandomDagsAtSeveralJobCounts) {
         EXPECT_EQ(st.record.provenance.at("threads"), 1);
         // Same data digest whatever -j.
         auto [it, inserted] = digest_by_key.emplace(o.plan.tasks[i].key, st.record.data_sha256);
-        if (!inserted) EXPECT_EQ(it->second, st.record.data_sha256) << o.plan.tasks[i].label;
+        if (!inserted) {
+          EXPECT_EQ(it->second, st.record.data_sha256) << o.plan.tasks[i].label;
+        }
       }
       if (jobs == 1) keys_j1 = keys;
       EXPECT_EQ(keys, keys_j1);
@@ -117,7 +119,7 @@ TEST(Scheduler, FailureSkipsExactlyTheDependents) {
   }
   // A failed task is recorded with its error and is not reused: the rerun tries it again.
   Cache cache(root / "cache", false);
-  for (std::size_t i = 0; i < o.plan.tasks.size(); ++i)
+  for (std::size_t i = 0; i < o.plan.tasks.size(); ++i) {
     if (o.result.tasks[i].status == "failed") {
       const auto rec = cache.Find(o.plan.tasks[i].key);
       ASSERT_TRUE(rec.has_value());
@@ -125,9 +127,12 @@ TEST(Scheduler, FailureSkipsExactlyTheDependents) {
       EXPECT_EQ(rec->error, "util.fail: failing on purpose");
       EXPECT_FALSE(fs::exists(ArtifactPath(root / "cache", o.plan.tasks[i].key)));
     }
+  }
   const Outcome again = RunManifest(manifest, root / "cache", 2);
   for (std::size_t i = 0; i < o.plan.tasks.size(); ++i)
-    if (o.result.tasks[i].status == "failed") EXPECT_EQ(again.result.tasks[i].status, "failed");
+    if (o.result.tasks[i].status == "failed") {
+      EXPECT_EQ(again.result.tasks[i].status, "failed");
+    }
   fs::remove_all(root);
 }
 

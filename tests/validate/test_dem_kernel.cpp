@@ -138,15 +138,18 @@ TEST(DemKernel, CellListFindsTheBruteForcePairs) {
   w.cylinder_radius_m = p.die_radius_m;
   w.ram_z_m = p.height_m * 0.8;  // squeeze a little so grains move and lists rebuild
   w.ram_velocity_m_per_s = -0.5;
-  System system(o, LawSetup{}, w, p.x_m, p.y_m, p.z_m, p.radius_m);
+  System moving(o, LawSetup{}, w, p.x_m, p.y_m, p.z_m, p.radius_m);
   for (int round = 0; round < 3; ++round) {
+    // A fresh build on the current (compressed) configuration against brute force.
+    System system(o, LawSetup{}, w, moving.x(), moving.y(), moving.z(), moving.radius());
     const auto listed = system.ListedPairs();
     const auto brute = system.BruteForcePairs(system.list_cutoff_margin_m());
     EXPECT_EQ(listed, brute) << "round " << round;
     const auto touching = system.BruteForcePairs(0.0);
     EXPECT_TRUE(std::includes(listed.begin(), listed.end(), touching.begin(), touching.end()));
-    const auto rebuilds = system.rebuilds();
-    while (system.rebuilds() == rebuilds) system.Step(2);
+    EXPECT_GT(touching.size(), 0u);
+    const auto rebuilds = moving.rebuilds();
+    while (moving.rebuilds() < rebuilds + 2) moving.Step(2);
   }
 }
 

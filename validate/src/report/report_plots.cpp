@@ -37,7 +37,10 @@ void Render(const Gnuplot& gp, const std::string& stem, const std::string& body,
 
 std::string JoinPlates(const std::vector<int>& plates) {
   std::string s;
-  for (std::size_t i = 0; i < plates.size(); ++i) s += (i ? "," : "") + std::to_string(plates[i]);
+  for (std::size_t i = 0; i < plates.size(); ++i) {
+    if (i) s += ',';
+    s += std::to_string(plates[i]);
+  }
   return s;
 }
 
