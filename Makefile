@@ -3,6 +3,8 @@
 BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_ARGS ?=
+PIPELINE ?= pipelines/mcc.json
+REPORT_DIR ?= out/$(basename $(notdir $(PIPELINE)))
 
 .PHONY: all deps configure build run test test-slow clean
 
@@ -18,9 +20,12 @@ configure: deps
 build: configure
 	@cmake --build $(BUILD) -j $(JOBS)
 
-# The default pipeline: PD sweep -> fit -> DEM die compaction -> comparison -> report.
+# The default pipeline: PD sweep -> fit -> DEM die compaction -> comparison -> report,
+# then the report's plots and pages extracted to $(REPORT_DIR) (cached: a second run is fast).
 run: build
-	$(BUILD)/bin/mpdem run pipelines/mcc.json
+	$(BUILD)/bin/mpdem run $(PIPELINE) -j 2 --threads-per-task 1
+	$(BUILD)/bin/mpdem report $(PIPELINE) -o $(REPORT_DIR)
+	@echo "report: $(REPORT_DIR)/index.html"
 
 # The whole test suite except tests labelled "slow" (large physics runs).
 test: build

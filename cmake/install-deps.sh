@@ -16,6 +16,7 @@ packages=(
   libssl-dev               # SHA-256 (OpenSSL::Crypto)
   libopenmpi-dev openmpi-bin  # MPI executor
   gnuplot-nox              # report plots
+  jq                       # JSON in the CLI integration tests
 )
 
 missing=()

@@ -140,6 +140,16 @@ Json PointSetsJson(const std::vector<PointSet>& sets) {
 
 }  // namespace
 
+Json WithoutRunDependentKeys(const Json& summary) {
+  if (!summary.is_object() || !summary.contains("run_dependent_keys") ||
+      !summary["run_dependent_keys"].is_array())
+    return summary;
+  Json out = summary;
+  for (const auto& name : summary["run_dependent_keys"])
+    if (name.is_string()) out.erase(name.get<std::string>());
+  return out;
+}
+
 std::string DataSha256(const ArtifactWriter& artifact, const Json& summary) {
   Sha256 h;
   Serializer s(h);
@@ -167,7 +177,7 @@ std::string DataSha256(const ArtifactWriter& artifact, const Json& summary) {
   s.U64(artifact.root_attributes().size());
   for (const auto& [name, v] : artifact.root_attributes()) s.Attr(name, v);
   s.Str(CanonicalJson(PointSetsJson(artifact.point_sets())));
-  s.Str(CanonicalJson(summary));
+  s.Str(CanonicalJson(WithoutRunDependentKeys(summary)));
   return h.HexDigest();
 }
 

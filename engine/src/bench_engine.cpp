@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <iostream>
 #include <sstream>
@@ -13,6 +14,7 @@
 #include "lock_file.h"
 #include "plan.h"
 #include "scheduler.h"
+#include "mpi_executor.h"
 
 namespace mpdem::engine {
 
@@ -29,6 +31,8 @@ Json SweepManifest(int tasks) {
 }
 
 int BenchEngine(const Registry& registry, const std::vector<std::string>& args, std::ostream& out) {
+  // Under mpirun every rank calls this; the MPI variant measures the MPI executor.
+  if (std::find(args.begin(), args.end(), "--executor") != args.end()) return RunMpiEngineBench(args, out);
   CLI::App app{"engine overheads on a util.sleep sweep", "mpdem bench engine"};
   int tasks = 1000, plan_tasks = 10000, jobs = 2;
   bool json = false;

@@ -4,6 +4,9 @@
 #include <iostream>
 
 #include "cli_common.h"
+#include "drift.h"
+#include "report_files.h"
+#include "reproduce.h"
 #include "mpdem/engine/cli.h"
 #include "mpdem/engine/error.h"
 
@@ -44,6 +47,9 @@ int RunCli(int argc, char** argv, const Registry& registry, const BenchRegistry&
   AddRunCommands(app, registry, table);
   AddInspectCommands(app, registry, table);
   AddMaintainCommands(app, table);
+  AddReproduceCommand(app, registry, table);
+  AddDriftCommand(app, registry, table);
+  AddReportCommand(app, registry, table);
 
   auto* bench = app.add_subcommand("bench", "run a registered benchmark: mpdem bench NAME [args...]");
   bench->prefix_command();

@@ -7,6 +7,7 @@
 
 #include "cache.h"
 #include "cli_common.h"
+#include "report_files.h"
 #include "mpdem/engine/error.h"
 
 namespace mpdem::engine {
@@ -364,6 +365,11 @@ int DoExport(const std::string& cache_dir, const std::string& what, const std::s
   Cache cache(ResolveCacheDir(cache_dir), false);
   const TaskRecord r = FindTask(cache, what);
   if (r.status != "ok") throw UserError("task " + r.label + " " + ShortKey(r.key) + " failed; it has no artifact");
+  if (format == "files") {  // files a stage stored under files/ (e.g. the report's plots)
+    if (output.empty()) throw UserError("export --format files: needs -o DIR");
+    for (const auto& f : ExportArtifactFiles(cache.ArtifactFile(r), output)) std::cout << f.string() << "\n";
+    return 0;
+  }
   ArtifactReader in(cache.ArtifactFile(r));
   if (format == "xdmf") {
     ExportXdmf(in, output.empty() ? fs::path(ShortKey(r.key) + ".xmf") : fs::path(output));
@@ -415,7 +421,7 @@ void AddInspectCommands(CLI::App& app, const Registry& registry, CommandTable& t
     auto dataset = std::make_shared<std::string>();
     auto* sub = app.add_subcommand("export", "export a task's artifact as CSV, JSON or XDMF (ParaView)");
     sub->add_option("key", *what, "task key, unique key prefix, or task label")->required();
-    sub->add_option("--format", *format, "csv | json | xdmf")->check(CLI::IsMember({"csv", "json", "xdmf"}));
+    sub->add_option("--format", *format, "csv | json | xdmf | files")->check(CLI::IsMember({"csv", "json", "xdmf", "files"}));
     sub->add_option("-o,--output", *output, "output file (default: stdout; xdmf: <key>.xmf, with the .h5 copied beside it)");
     sub->add_option("--dataset", *dataset, "csv: export this one dataset as a table (default: every dataset, long form)");
     AddCacheOption(sub, *cache);

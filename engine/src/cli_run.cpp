@@ -10,6 +10,7 @@
 #include "canonical_json.h"
 #include "cli_common.h"
 #include "lock_file.h"
+#include "mpi_executor.h"
 #include "mpdem/engine/error.h"
 #include "plan.h"
 #include "scheduler.h"
@@ -91,8 +92,9 @@ class Progress final : public RunObserver {
   std::chrono::steady_clock::time_point last_{};
 };
 
-int DoRun(const Registry& registry, const PlanArgs& a, int jobs, int threads_per_task, double timeout_s,
-          bool force, bool json, bool quiet, const std::string& lock_option) {
+int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int jobs, int threads_per_task,
+          double timeout_s, bool force, bool json, bool quiet, const std::string& lock_option) {
+  if (auto status = mpi.StartOrServe(registry)) return *status;  // worker ranks serve and return
   if (jobs < 1) throw UserError("-j " + std::to_string(jobs) + ": must be >= 1");
   if (threads_per_task < 0) throw UserError("--threads-per-task must be >= 1");
   if (timeout_s < 0) throw UserError("--task-timeout must be >= 0 seconds");
@@ -110,10 +112,12 @@ int DoRun(const Registry& registry, const PlanArgs& a, int jobs, int threads_per
     progress.ClearLine();
     std::cerr << "[" << job.label << "] " << (level == "output" ? "" : level + ": ") << message << "\n";
   };
-  auto executor = MakeLocalExecutor(eo);
+  auto executor = mpi.active() ? mpi.MakeExecutor(timeout_s, eo.log) : MakeLocalExecutor(eo);
   RunOptions ro;
   ro.force = force;
-  ro.threads_per_task = threads_per_task > 0 ? threads_per_task : std::max(1, AvailableCores() / jobs);
+  ro.threads_per_task = threads_per_task > 0   ? threads_per_task
+                        : mpi.active()           ? mpi.DefaultThreadsPerTask()
+                                                 : std::max(1, AvailableCores() / jobs);
   const RunResult result = RunPlan(plan, cache, *executor, ro, &progress);
   progress.ClearLine();
   WriteJsonFile(lock_path, BuildLock(plan, result));
@@ -257,7 +261,9 @@ void AddRunCommands(CLI::App& app, const Registry& registry, CommandTable& table
     auto timeout = std::make_shared<double>(0.0);
     auto force = std::make_shared<bool>(false), json = std::make_shared<bool>(false), quiet = std::make_shared<bool>(false);
     auto lock = std::make_shared<std::string>();
+    auto mpi = std::make_shared<MpiRunSupport>();
     auto* sub = app.add_subcommand("run", "run a pipeline manifest (cached tasks are reused)");
+    mpi->AddOptions(sub);
     AddPlanArgs(sub, *a);
     sub->add_option("-j,--jobs", *jobs, "tasks run in parallel (default 1)");
     sub->add_option("--threads-per-task", *threads, "OpenMP threads per task (default: cores / -j)");
@@ -267,7 +273,7 @@ void AddRunCommands(CLI::App& app, const Registry& registry, CommandTable& table
     sub->add_flag("-q,--quiet", *quiet, "no progress output");
     sub->add_option("--lock", *lock, "lock file to write (default: <manifest stem>.lock.json beside the manifest)");
     table.Add(sub, [=, &registry] {
-      return DoRun(registry, *a, *jobs, *threads, *timeout, *force, *json, *quiet, *lock);
+      return DoRun(registry, *mpi, *a, *jobs, *threads, *timeout, *force, *json, *quiet, *lock);
     });
   }
   {

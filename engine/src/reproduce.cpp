@@ -302,8 +302,8 @@ int DoReproduce(const Registry& registry, const std::string& lock_path,
             if (st.record.summary.contains(f)) now[f] = st.record.summary[f];
           CompareJson(headline[t.label], now, "", tol, diffs);
         } else {
-          CompareJson(lt.value("summary", Json::object()), st.record.summary, "summary", tol,
-                      diffs);
+          CompareJson(WithoutRunDependentKeys(lt.value("summary", Json::object())),
+                      WithoutRunDependentKeys(st.record.summary), "summary", tol, diffs);
         }
         row.status = diffs.empty() ? "equivalent" : "differs";
         row.details.push_back("data_sha256 differs: lock " + ShortKey(row.lock_data) + ", now " +

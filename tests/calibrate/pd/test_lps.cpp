@@ -99,34 +99,65 @@ TEST_P(LpsInfluence, RigidMotionGivesZeroForceEverywhere) {
   EXPECT_LT(e.strain_J, 1e-20);
 }
 
-// Simple shear u_x = gamma y: W = mu gamma^2 / 2 with partial volumes, and with the discrete
-// sums divided by the analytic weighted volume (DESIGN 3.2).
+// Simple shear u = gamma (x . t) n, n perpendicular to t: W = mu gamma^2 / 2 with partial
+// volumes (issue 3), for the shear along the lattice axes and along a diagonal (isotropy).
+//
+// Why not with the analytic weighted volume: for a homogeneous deformation theta = 0 and
+// W_i = (15 mu / 2 m_i) S_i gamma^2 with S_i = sum_j omega (xi.n)^2 (xi.t)^2 / |xi|^2 V_j (linear
+// in gamma). On the plain cubic lattice with delta = 3h the fourth moments are anisotropic
+// (S_xxxx / 3 S_xxyy = 0.83 for omega = 1), so no scalar m gives mu gamma^2/2 for every
+// orientation: the discrete m gives 1.110 (axes) / 0.835 (diagonal) x classical (the
+// prototype's "W 1.11x"), the analytic m gives 1.287 / 0.968 (omega = 1) and 1.218 / 0.976
+// (1/|xi|). With the taper the moments are nearly isotropic (0.989 / 1.017 with the discrete m).
+// Without a taper we therefore check the kernel against the exact lattice sum above.
+std::array<double, 9> ShearGradient(double gamma, bool diagonal) {
+  const double r = 1.0 / std::sqrt(2.0);
+  const double n[3] = {diagonal ? r : 1.0, diagonal ? r : 0.0, 0.0};
+  const double t[3] = {diagonal ? -r : 0.0, diagonal ? r : 1.0, 0.0};
+  std::array<double, 9> g{};
+  for (int a = 0; a < 3; ++a)
+    for (int c = 0; c < 3; ++c) g[3 * a + c] = gamma * n[a] * t[c];
+  return g;
+}
+
 TEST_P(LpsInfluence, SimpleShearGivesClassicalEnergy) {
   const double gamma = 1e-3, classical = 0.5 * kMu * gamma * gamma;
-  {
+  for (const bool diagonal : {false, true}) {
     Block b = MakeBlock(GetParam(), true);
     LpsKernel kernel(b.grain, Material());
-    const auto y = Deform(b.grain, {0, gamma, 0, 0, 0, 0, 0, 0, 0});
+    const auto y = Deform(b.grain, ShearGradient(gamma, diagonal));
     std::vector<double> w;
     kernel.Energies(y, 1, &w);
-    const double m_analytic = AnalyticWeightedVolume(GetParam(), b.grain.horizon_m);
-    for (int n : b.interior) {
-      EXPECT_NEAR(b.grain.weighted_volume[n] / m_analytic, 1.0, 0.03) << "partial-volume m";
-      EXPECT_NEAR(w[n] / classical, 1.0, 0.03) << "partial volumes, node " << n;
-    }
+    ASSERT_GT(b.interior.size(), 20u);
+    for (int n : b.interior)
+      EXPECT_NEAR(w[n] / classical, 1.0, 0.03) << "partial volumes, diagonal " << diagonal << ", node " << n;
   }
   {
     Block b = MakeBlock(GetParam(), false);
     const double m_analytic = AnalyticWeightedVolume(GetParam(), b.grain.horizon_m);
-    const double m_discrete = b.grain.weighted_volume[b.interior[0]];
-    for (double& m : b.grain.weighted_volume) m = m_analytic;
+    // Without a remedy the discrete m is larger than the analytic one (prototype: 1.16x).
+    EXPECT_GT(b.grain.weighted_volume[b.interior[0]] / m_analytic, 1.05);
     LpsKernel kernel(b.grain, Material());
-    const auto y = Deform(b.grain, {0, gamma, 0, 0, 0, 0, 0, 0, 0});
-    std::vector<double> w;
-    kernel.Energies(y, 1, &w);
-    for (int n : b.interior) EXPECT_NEAR(w[n] / classical, 1.0, 0.06) << "analytic m, node " << n;
-    // Without either remedy the discrete m is larger than the analytic one.
-    EXPECT_GT(m_discrete / m_analytic, 1.05);
+    for (const bool diagonal : {false, true}) {
+      const auto grad = ShearGradient(gamma, diagonal);
+      const auto y = Deform(b.grain, grad);
+      std::vector<double> w;
+      kernel.Energies(y, 1, &w);
+      for (int n : b.interior) {
+        double s = 0.0;  // S_i, linearised bond extension xi . G xi / |xi|
+        for (std::int64_t k = b.grain.offset[n]; k < b.grain.offset[n + 1]; ++k) {
+          const int j = b.grain.neighbor[k];
+          double xi[3], e = 0.0;
+          for (int c = 0; c < 3; ++c) xi[c] = b.grain.position_m[3 * j + c] - b.grain.position_m[3 * n + c];
+          for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) e += xi[r] * grad[3 * r + c] * xi[c];
+          e /= b.grain.bond_length_m[k];
+          s += b.grain.bond_weight[k] * e * e;
+        }
+        const double lattice = 7.5 * kMu / b.grain.weighted_volume[n] * s;
+        EXPECT_NEAR(w[n] / lattice, 1.0, 5 * gamma) << "lattice sum, diagonal " << diagonal << ", node " << n;
+      }
+    }
   }
 }
 

@@ -11,6 +11,9 @@
 namespace mpdem::validate::dem {
 namespace {
 constexpr double kPi = 3.14159265358979323846;
+// The packing carries load once its mean stress exceeds this fraction of the target stress;
+// below, the inertial number is undefined (reported NaN) and the speed floor may apply.
+constexpr double kLoadBearingFraction = 1e-3;
 
 Snapshot TakeSnapshot(const System& system, const std::string& label, double axial_stress_Pa) {
   Snapshot s;
@@ -82,7 +85,7 @@ CompactionSeries RunCompaction(System& system, const CompactionOptions& options,
     // density; undefined (NaN) while the packing carries less than 1e-3 of the target stress.
     const double pressure = (axial + 2.0 * lateral) / 3.0;
     double inertial = std::numeric_limits<double>::quiet_NaN();
-    if (pressure > 1e-3 * options.max_axial_stress_Pa) {
+    if (pressure > kLoadBearingFraction * options.max_axial_stress_Pa) {
       inertial = std::abs(walls.ram_velocity_m_per_s) / height * mean_diameter * std::sqrt(density / pressure);
       out.max_inertial_number = std::max(out.max_inertial_number, inertial);
     }
@@ -107,9 +110,14 @@ CompactionSeries RunCompaction(System& system, const CompactionOptions& options,
       const double pressure = (l.ram_force_N / area +
                                2.0 * l.cylinder_radial_force_N / (2.0 * kPi * walls.cylinder_radius_m * height)) / 3.0;
       const double v_max = options.ram_speed_m_per_s;
-      const double v = std::clamp(options.inertial_number_target * height * std::sqrt(std::max(pressure, 0.0) / density) /
-                                      mean_diameter,
-                                  options.min_speed_fraction * v_max, v_max);
+      auto target_speed = [&](double p) {
+        return options.inertial_number_target * height * std::sqrt(std::max(p, 0.0) / density) / mean_diameter;
+      };
+      // The floor never exceeds the target speed at the load-bearing threshold, so wherever I
+      // is defined (P above it) the ram keeps I <= target, also in the unloading tail.
+      const double floor = std::min(options.min_speed_fraction * v_max,
+                                    target_speed(kLoadBearingFraction * options.max_axial_stress_Pa));
+      const double v = std::clamp(target_speed(pressure), std::min(floor, v_max), v_max);
       walls.ram_velocity_m_per_s = phase == 0 ? -v : v;
     }
     system.Step(threads);

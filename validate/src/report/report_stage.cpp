@@ -179,7 +179,12 @@ class ReportStage final : public engine::StageKind {
               {"comparison", in.comparisons.size()}}},
             {"reference", reference},
             {"png_terminal", gnuplot.png_terminal()},
-            {"closeness", report::ClosenessStatements(in, options)}};
+            {"closeness", report::ClosenessStatements(in, options)},
+            // The timings table shows upstream wall/CPU seconds, which differ whenever an
+            // upstream task is recomputed: the file sizes are then run-dependent (engine's
+            // WithoutRunDependentKeys), the plots and numbers are not.
+            {"run_dependent_keys",
+             options.include_timings ? Json::array({"files"}) : Json::array()}};
   }
 };
 

@@ -44,6 +44,12 @@ struct PointSet {
   double time = 0.0;                // for snapshot series (seconds, or step index)
 };
 
+// A stage may list summary members that measure the run rather than its result (timings such
+// as "ns_per_particle_step") under the summary member "run_dependent_keys": [NAME, ...].
+// Those members are shown and recorded, but left out of data_sha256 and of `mpdem reproduce`'s
+// comparisons, so that results stay bitwise comparable across runs and thread counts.
+Json WithoutRunDependentKeys(const Json& summary);
+
 class ArtifactWriter {
  public:
   void WriteDoubles(const std::string& path, std::span<const double> data,

@@ -3,9 +3,12 @@
 // force. Measures every output_every steps.
 // Ram speed: constant ram_speed_m_per_s when inertial_number_target = 0; otherwise controlled
 // so that the inertial number I = (v/H) d sqrt(rho_s/P) stays at the target,
-//   v = clamp(I_target H sqrt(P/rho_s) / d, min_speed_fraction v_max, v_max),
+//   v = clamp(I_target H sqrt(P/rho_s) / d, v_floor, v_max),
+//   v_floor = min(min_speed_fraction v_max, I_target H sqrt(P_0/rho_s) / d),  P_0 = 1e-3 max_axial_stress_Pa,
 // P the mean stress of the last step, rho_s the (scaled) grain density: quasi-static at every
-// stress without spending steps at high stress, where the time step is smallest.
+// stress without spending steps at high stress, where the time step is smallest. The floor
+// (for the loose start and the unloaded tail) is capped so that I <= I_target wherever the
+// packing carries load (P > P_0, where I is defined).
 #pragma once
 
 #include <cstdint>
@@ -22,7 +25,7 @@ struct CompactionOptions {
   bool unload = true;
   double ram_speed_m_per_s = 0.1;       // constant speed, or the cap of the controlled speed
   double inertial_number_target = 0.0;  // 0: constant speed
-  double min_speed_fraction = 0.1;      // floor of the controlled speed / ram_speed_m_per_s
+  double min_speed_fraction = 0.1;      // floor of the controlled speed / ram_speed_m_per_s (capped, see above)
   double solid_fraction = 1.0;  // s in rho = N (4/3) pi R^3 s / (pi R_die^2 H)
   int output_every = 200;       // steps between measures
   int snapshots = 3;            // 0 none; 1 peak; 2 start, peak; >= 3 start, ..., peak, end
