@@ -37,7 +37,8 @@ Json RandomManifest(std::uint64_t seed, int stages, int fail_stage = -1) {
     }
     Json ups = Json::array();
     for (int j = 0; j < i; ++j)
-      if (rng.Uniform() < 0.3) ups.push_back("s" + std::to_string(100 + j));
+      // (append rather than "s" + to_string(): GCC 12 gives a false -Wrestrict on the latter)
+      if (rng.Uniform() < 0.3) ups.push_back(std::string("s").append(std::to_string(100 + j)));
     if (!ups.empty()) stage["inputs"] = {{"in", ups}};
     s[name] = stage;
   }

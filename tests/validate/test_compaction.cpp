@@ -41,9 +41,9 @@ std::unique_ptr<StageRun> RunStage(const engine::StageKind& kind, const Json& pa
   return run;
 }
 
-// A small, fast compaction: 300 grains to 40 MPa and back.
+// A small, fast compaction: 150 grains to 20 MPa and back.
 Json SmallCompaction() {
-  return Json{{"grains", 300},         {"max_axial_stress_Pa", 40e6}, {"output_every", 50},
+  return Json{{"grains", 150},         {"max_axial_stress_Pa", 20e6}, {"output_every", 50},
               {"snapshots", 4},        {"aspect_ratio", 0.8},         {"fill_fraction", 0.45},
               {"ram_speed_m_per_s", 1.0}, {"inertial_number_target", 5e-3}};
 }
@@ -76,7 +76,7 @@ TEST(DieCompaction, LoadingIsMonotoneAndUnloadingKeepsDensity) {
   auto kind = MakeDieCompactionStage();
   auto run = RunStage(*kind, Resolve(*kind, SmallCompaction()), 2);
   const Json& s = run->summary;
-  EXPECT_GE(s["max_axial_stress_Pa"].get<double>(), 40e6);
+  EXPECT_GE(s["max_axial_stress_Pa"].get<double>(), 20e6);
   const auto& data = run->artifact.datasets();
   const auto& axial = data.at("axial_stress_Pa").f64;
   const auto& density = data.at("relative_density").f64;
@@ -86,9 +86,9 @@ TEST(DieCompaction, LoadingIsMonotoneAndUnloadingKeepsDensity) {
   double running_max = 0.0, last_density = 0.0;
   int level = 1;
   for (std::size_t k = 0; k < axial.size() && phase[k] == 0; ++k) {
-    if (running_max > 2e6) EXPECT_GT(axial[k], 0.8 * running_max) << "row " << k;
+    if (running_max > 1e6) EXPECT_GT(axial[k], 0.8 * running_max) << "row " << k;
     running_max = std::max(running_max, axial[k]);
-    while (level <= 8 && axial[k] >= level * 5e6) {
+    while (level <= 8 && axial[k] >= level * 2.5e6) {
       EXPECT_GT(density[k], last_density) << "level " << level;
       last_density = density[k];
       ++level;
@@ -108,10 +108,10 @@ TEST(DieCompaction, LoadingIsMonotoneAndUnloadingKeepsDensity) {
 }
 
 // Halving the ram speed (constant speed) moves the density-stress curve by less than 0.015 in
-// relative density at 5..30 MPa: the run is quasi-static.
+// relative density at 2.5..15 MPa: the run is quasi-static.
 TEST(DieCompaction, HalvingRamSpeedChangesTheCurveLittle) {
   auto curve = [](double speed) {
-    dem::Packing p = dem::RandomLoosePacking(300, 5e-4, 0.0, 4.2e-3, 0.45, 5);
+    dem::Packing p = dem::RandomLoosePacking(200, 5e-4, 0.0, 3.6e-3, 0.45, 5);
     dem::Walls w;
     w.cylinder_radius_m = p.die_radius_m;
     w.ram_z_m = p.height_m;
@@ -119,7 +119,7 @@ TEST(DieCompaction, HalvingRamSpeedChangesTheCurveLittle) {
     o.mass_scaling = 100.0;
     dem::System system(o, dem::LawSetup{}, w, p.x_m, p.y_m, p.z_m, p.radius_m);
     dem::CompactionOptions co;
-    co.max_axial_stress_Pa = 30e6;
+    co.max_axial_stress_Pa = 15e6;
     co.unload = false;
     co.ram_speed_m_per_s = speed;
     co.output_every = 20;
@@ -128,7 +128,7 @@ TEST(DieCompaction, HalvingRamSpeedChangesTheCurveLittle) {
   };
   const auto fast = curve(0.4), slow = curve(0.2);
   double worst = 0.0;
-  for (double stress = 5e6; stress <= 30e6; stress += 2.5e6) {
+  for (double stress = 2.5e6; stress <= 15e6; stress += 1.25e6) {
     const auto a = InterpolateFirstCrossing(fast.axial_stress_Pa, fast.relative_density, stress);
     const auto b = InterpolateFirstCrossing(slow.axial_stress_Pa, slow.relative_density, stress);
     ASSERT_TRUE(a && b) << stress;

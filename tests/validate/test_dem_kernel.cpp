@@ -67,6 +67,28 @@ TEST(DemKernel, TwoGrainsGiveHalfSumOfLawForcesPlusHertzVariational) {
 }
 
 // One grain squeezed between bottom punch and ram is the law's two-plate case (uniaxial).
+// The pow-saving path of the DEM (eta^p out of pass 1) gives ContactForce's numbers bitwise.
+TEST(DemKernel, PrecomputedEtaPGivesTheSameContactForces) {
+  const law::Parameters<double> lp{0.056, 0.17, 1.33, 0.011, 1.0};
+  const law::Grain grain = law::Grain::FromElastic(5e-4, 5e9, 0.4);
+  const double strain[] = {0.12, 0.0, -0.001, -0.2, 0.031, 0.25, 1e-9};
+  const int n = 7;
+  for (law::Variant variant : {law::Variant::kSeed, law::Variant::kVariational}) {
+    double eta_p[n];
+    const auto reference = law::ComputeGrainState(lp, grain, strain, n);
+    const auto state = law::ComputeGrainState(lp, grain, strain, n, eta_p);
+    EXPECT_EQ(state.tau, reference.tau);
+    EXPECT_EQ(state.pressure, reference.pressure);
+    EXPECT_EQ(state.sum_eta_p, reference.sum_eta_p);
+    for (int j = 0; j < n; ++j) {
+      const double f = law::ContactForce(lp, variant, reference, strain[j]);
+      EXPECT_EQ(law::ContactForceFromEtaP(lp, variant, state, strain[j], eta_p[j]), f) << j;
+      if (strain[j] > 0) EXPECT_GT(f, 0.0) << j;
+    }
+    EXPECT_EQ(eta_p[3], 0.0);  // eta < 0: no contact, no pow
+  }
+}
+
 TEST(DemKernel, GrainBetweenTwoWallsGivesPlateForce) {
   Options o;
   LawSetup law;

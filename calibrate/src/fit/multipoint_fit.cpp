@@ -314,7 +314,22 @@ Json FitResult::SummaryJson() const {
   start["global"]["cost"] = NumberOrNull(global_cost);
   start["global"]["algorithm"] = ToString(options.global);
   start["global"]["evaluations"] = global_evaluations;
+  // Contact strains of the steps the fit used (weighted cases): the law's validated range,
+  // read by the DEM to flag extrapolation.
+  double strain_min = kNaN, strain_max = kNaN;
+  for (const CaseResult& c : cases) {
+    if (!(c.weight > 0.0) || c.used.empty()) continue;
+    const std::size_t groups = c.strain.size() / c.used.size();
+    for (std::size_t r = 0; r < c.used.size(); ++r)
+      for (std::size_t q = 0; c.used[r] && q < groups; ++q) {
+        const double e = c.strain[r * groups + q];
+        if (!std::isfinite(e)) continue;
+        strain_min = std::isnan(strain_min) ? e : std::min(strain_min, e);
+        strain_max = std::isnan(strain_max) ? e : std::max(strain_max, e);
+      }
+  }
   return {{"law", law::ToString(options.variant)},
+          {"strain_range", {NumberOrNull(strain_min), NumberOrNull(strain_max)}},
           {"hertz", options.hertz},
           {"weighting", ToString(options.weighting)},
           {"plate_groups", ToString(options.plate_groups)},

@@ -253,11 +253,13 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
         converged = true;
         break;
       }
-      // Stalled relaxation (collapse, DESIGN 3.5): no halving of the best residual in 2000
-      // iterations ends the step as unconverged.
+      // Stalled relaxation of a crushed grain (collapse, DESIGN 3.5): no halving of the best
+      // residual in 2000 iterations while some bond is squeezed below 0.3 of its length ends
+      // the step as unconverged. Without crushed bonds a plateau is only slow relaxation (e.g.
+      // at the onset of yield), so the step goes on to max_iterations.
       if (residual < best_residual) best_residual = residual;
       if (it % 1000 == 0) {
-        if (it >= 3000 && best_residual > 0.5 * best_residual_ago) break;
+        if (it >= 3000 && best_residual > 0.5 * best_residual_ago && kernel.MinBondRatio(y) < 0.3) break;
         best_residual_ago = checkpoint_residual;
         checkpoint_residual = best_residual;
       }

@@ -84,7 +84,9 @@ TEST(PdConvergence, PlateForceConvergesWithNodesAcross) {
       prev2 = f2;
     }
     EXPECT_LT(std::abs(last_change1), 0.05) << c;
-    if (!std::isnan(last_change2)) EXPECT_LT(std::abs(last_change2), 0.05) << c;
+    if (!std::isnan(last_change2)) {
+      EXPECT_LT(std::abs(last_change2), 0.05) << c;
+    }
   }
 }
 

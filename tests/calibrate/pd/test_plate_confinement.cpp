@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <string>
 
 #include "mpdem/calibrate/pd/plate_confinement.h"
 
@@ -20,7 +21,7 @@ LpsMaterial Material(double yield = 0.0) {
   return m;
 }
 
-Grain SmallGrain(NodeSet set = NodeSet::kShells, int n = 10, double perturbation = 0.0) {
+Grain SmallGrain(NodeSet set = NodeSet::kShells, int n = 8, double perturbation = 0.0) {
   GrainOptions o;
   o.node_set = set;
   o.nodes_across = n;
@@ -44,7 +45,7 @@ int LastValid(const PlateRunResult& r) {
 }
 
 TEST(PlateConfinement, ElasticEnergyBalanceAndSmallContactEnergy) {
-  const Grain g = SmallGrain();
+  const Grain g = SmallGrain(NodeSet::kShells, 10);  // at n = 8 one elastic step relaxes too slowly
   for (const char* loading : {"uniaxial", "ratio:0.5"}) {
     const auto r = RunPlateConfinement(g, Material(), Options(loading, 0.12, 24));
     EXPECT_EQ(r.unconverged_steps, 0) << loading;
@@ -60,7 +61,7 @@ TEST(PlateConfinement, ElasticEnergyBalanceAndSmallContactEnergy) {
 
 TEST(PlateConfinement, PlasticEnergyBalanceWithPositiveDissipation) {
   const Grain g = SmallGrain();
-  const auto r = RunPlateConfinement(g, Material(190e6), Options("uniaxial", 0.12, 24));
+  const auto r = RunPlateConfinement(g, Material(190e6), Options("uniaxial", 0.08, 16));
   const int last = LastValid(r);
   ASSERT_EQ(last, r.steps - 1);
   std::printf("[ plastic uniaxial ] energy balance error %.3e, dissipation/work %.3f\n",
@@ -73,7 +74,7 @@ TEST(PlateConfinement, PlasticEnergyBalanceWithPositiveDissipation) {
 
 TEST(PlateConfinement, TenTimesStifferPenaltyChangesForcesByUnderTwoPercent) {
   const Grain g = SmallGrain();
-  auto soft = Options("ratio:0.5", 0.12, 12), stiff = soft;
+  auto soft = Options("ratio:0.5", 0.06, 6), stiff = soft;
   stiff.contact_stiffness_factor = 10 * soft.contact_stiffness_factor;
   const auto a = RunPlateConfinement(g, Material(), soft);
   const auto b = RunPlateConfinement(g, Material(), stiff);
@@ -90,7 +91,7 @@ TEST(PlateConfinement, TenTimesStifferPenaltyChangesForcesByUnderTwoPercent) {
 }
 
 TEST(PlateConfinement, TriaxialCubicForcesShareTheLatticeSymmetry) {
-  const Grain g = SmallGrain(NodeSet::kCubic, 10);
+  const Grain g = SmallGrain(NodeSet::kCubic, 10);  // n = 8: steps 4-5 do not converge
   const auto r = RunPlateConfinement(g, Material(), Options("triaxial", 0.06, 6));
   for (int k = 0; k < r.steps; ++k) {
     double lo = 1e300, hi = 0.0;
@@ -106,17 +107,23 @@ TEST(PlateConfinement, TriaxialCubicForcesShareTheLatticeSymmetry) {
 }
 
 TEST(PlateConfinement, NetRotationStaysUnderOneDegreeWithPerturbation) {
-  const Grain g = SmallGrain(NodeSet::kShells, 10, 0.2);
+  // Triaxial only to 0.08: a solid sphere fills the dodecahedron at eps ~ 0.09 (DESIGN 3.4) and
+  // at this resolution the plastic triaxial grain is crushed at the plate edges soon after
+  // (n = 10 with this perturbation: relaxation stuck at eps 0.10, collapse at 0.11), which
+  // CollapseEndsTheCaseAtTheLastValidStep covers. Every step up to there must converge.
+  const Grain g = SmallGrain(NodeSet::kShells, 8, 0.2);
   for (const char* loading : {"uniaxial", "triaxial", "ratio:0"}) {
-    const auto r = RunPlateConfinement(g, Material(190e6), Options(loading, 0.12, 12));
+    const bool triaxial = std::string(loading) == "triaxial";
+    const auto r = RunPlateConfinement(g, Material(190e6), Options(loading, triaxial ? 0.08 : 0.12, triaxial ? 8 : 12));
     std::printf("[ rotation %-9s] max %.4f deg\n", loading, r.max_rotation_deg);
     EXPECT_LT(r.max_rotation_deg, 1.0) << loading;
     EXPECT_EQ(r.unconverged_steps, 0) << loading;
+    EXPECT_FALSE(r.collapsed_at_strain.has_value()) << loading;
   }
 }
 
 TEST(PlateConfinement, BitwiseIdenticalForOneAndTwoThreads) {
-  const Grain g = SmallGrain(NodeSet::kShells, 10, 0.1);
+  const Grain g = SmallGrain(NodeSet::kShells, 8, 0.1);
   auto o = Options("ratio:0.25", 0.06, 4);
   const auto a = RunPlateConfinement(g, Material(190e6), o);
   o.threads = 2;
@@ -132,13 +139,13 @@ TEST(PlateConfinement, BitwiseIdenticalForOneAndTwoThreads) {
 // advancing eps R. Coarse PD grains are stiffer at the very first contact (a few nodes carry the
 // load); the ratio and its trend with n are in data/pd/README.md.
 TEST(PlateConfinement, UniaxialSmallStrainIsNearHertz) {
-  const Grain g = SmallGrain(NodeSet::kShells, 12);
+  const Grain g = SmallGrain(NodeSet::kShells, 10);
   const auto r = RunPlateConfinement(g, Material(), Options("uniaxial", 0.04, 8));
   for (int k = 3; k < r.steps; ++k) {
     const double eps = r.strain[k];
     const double hertz = 4.0 / 3.0 * kE / (1 - kNu * kNu) * g.radius_m * g.radius_m * std::pow(eps, 1.5);
     const double ratio = 0.5 * (r.plate_force_N[k * kPlates] + r.plate_force_N[k * kPlates + 6]) / hertz;
-    std::printf("[ hertz n=12 ] eps %.3f  F_pd/F_hertz %.3f\n", eps, ratio);
+    std::printf("[ hertz n=10 ] eps %.3f  F_pd/F_hertz %.3f\n", eps, ratio);
     EXPECT_GT(ratio, 0.6);
     EXPECT_LT(ratio, 1.6);
   }

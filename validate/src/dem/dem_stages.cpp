@@ -312,6 +312,8 @@ Json DieCompactionStage::Run(engine::StageContext& ctx) const {
                     {"beta", law.parameters.beta},
                     {"hertz_scale", law.parameters.hertz_scale}};
   summary["ns_per_particle_step"] = seconds * 1e9 / (static_cast<double>(s.steps) * grains);
+  // Timings differ run to run: the engine leaves these out of data_sha256 and reproduce checks.
+  summary["run_dependent_keys"] = Json::array({"ns_per_particle_step"});
   summary["warnings"] = warnings;
   return summary;
 }

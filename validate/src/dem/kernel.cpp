@@ -270,11 +270,12 @@ void System::Pass1(int threads) {
   double max_theta = 0.0, max_strain = max_contact_strain_;
 #pragma omp parallel num_threads(threads) reduction(max : max_theta, max_strain)
   {
-    std::vector<double> strain;
+    std::vector<double> strain, eta_p;
 #pragma omp for schedule(static)
     for (int i = 0; i < n; ++i) {
       const std::int64_t begin = offsets_[i], end = offsets_[i + 1];
       strain.resize(static_cast<std::size_t>(end - begin) + kWalls);
+      eta_p.resize(strain.size());
       int count = 0;
       for (std::int64_t e = begin; e < end; ++e) {
         const int j = neighbour_[e];
@@ -295,9 +296,10 @@ void System::Pass1(int threads) {
       if (walls_.bottom) wall(kBottom, z_[i] - walls_.bottom_z_m);
       if (walls_.ram) wall(kRam, walls_.ram_z_m - z_[i]);
       const law::Grain grain = law::Grain::FromElastic(r, options_.youngs_modulus_Pa, options_.poisson_ratio);
-      const law::GrainState<double> state = law::ComputeGrainState(lp, grain, strain.data(), count);
+      // eta^p of each contact comes out of pass 1: one pow per contact, not two.
+      const law::GrainState<double> state = law::ComputeGrainState(lp, grain, strain.data(), count, eta_p.data());
       for (std::int64_t e = begin; e < end; ++e)
-        own_force_N_[e] = law::ContactForce(lp, law_.variant, state, strain[e - begin]);
+        own_force_N_[e] = law::ContactForceFromEtaP(lp, law_.variant, state, strain[e - begin], eta_p[e - begin]);
       theta_[i] = state.theta;
       tau_[i] = state.tau;
       pressure_[i] = state.pressure;

@@ -89,24 +89,34 @@ inline T Eta(const T& strain, const T& beta, const T& theta) {
 
 // Pass 1: theta, tau, sum eta^p and the pressure factor from the contact strains of a grain.
 // S is the strain type (double data with Jet parameters is allowed: S converts to T).
+// eta_p_out (optional, n entries) receives eta^p of every contact (0 where eta <= 0), so that
+// a DEM can reuse them in pass 2 (ContactForceFromEtaP) instead of calling pow again.
 template <typename T, typename S>
 inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& grain,
-                                       const S* strain, int n) {
+                                       const S* strain, int n, T* eta_p_out) {
   using std::pow;
   GrainState<T> state{T(0), T(0), T(0), T(0)};
   for (int j = 0; j < n; ++j)
     if (strain[j] > S(0)) state.theta += T(strain[j]);
   for (int j = 0; j < n; ++j) {
     const T eta = Eta(T(strain[j]), law.beta, state.theta);
+    T eta_p = T(0);
     if (eta > T(0)) {
-      const T eta_p = pow(eta, law.p);
+      eta_p = pow(eta, law.p);
       state.sum_eta_p += eta_p;
       state.tau += eta_p * eta;
     }
+    if (eta_p_out) eta_p_out[j] = eta_p;
   }
   const T kR2 = T(grain.bulk_modulus_Pa * grain.radius_m * grain.radius_m);
   state.pressure = state.tau > T(0) ? law.A * kR2 * pow(state.tau, law.m) : T(0);
   return state;
+}
+
+template <typename T, typename S>
+inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& grain,
+                                       const S* strain, int n) {
+  return ComputeGrainState<T, S>(law, grain, strain, n, nullptr);
 }
 
 // Pass 2: the multipoint force on one contact of the grain (N, positive in compression),
@@ -116,6 +126,16 @@ inline T ContactForce(const Parameters<T>& law, Variant variant, const GrainStat
                       const S& strain) {
   const T eta = Eta(T(strain), law.beta, state.theta);
   T shape = PowPositive(eta, law.p);
+  if (variant == Variant::kVariational && strain > S(0)) shape += law.beta * state.sum_eta_p;
+  return state.pressure * shape;
+}
+
+// ContactForce with eta^p of the contact precomputed by ComputeGrainState (eta_p_out): the
+// same number without a second pow.
+template <typename T, typename S>
+inline T ContactForceFromEtaP(const Parameters<T>& law, Variant variant, const GrainState<T>& state,
+                              const S& strain, const T& eta_p) {
+  T shape = eta_p;
   if (variant == Variant::kVariational && strain > S(0)) shape += law.beta * state.sum_eta_p;
   return state.pressure * shape;
 }
