@@ -6,7 +6,7 @@ CMAKE_ARGS ?=
 PIPELINE ?= pipelines/mcc.json
 REPORT_DIR ?= out/$(basename $(notdir $(PIPELINE)))
 
-.PHONY: all deps configure build run test test-slow clean
+.PHONY: all deps configure build run test test-slow bench clean
 
 all: build
 
@@ -34,6 +34,12 @@ test: build
 # Everything, including the slow physics tests (convergence tables, full-size runs).
 test-slow: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+
+# Side-by-side benchmarks against LAMMPS measured in the same run (markdown table on stdout).
+# BENCH_ARGS=--quick gives shorter, noisier runs.
+BENCH_ARGS ?=
+bench: build
+	@bash tests/bench/side_by_side.sh $(BUILD)/bin/mpdem $(BENCH_ARGS)
 
 clean:
 	rm -rf $(BUILD) $(BUILD).configure.log

@@ -17,6 +17,7 @@ packages=(
   libopenmpi-dev openmpi-bin  # MPI executor
   gnuplot-nox              # report plots
   jq                       # JSON in the CLI integration tests
+  lammps                   # the peer of `make bench` (peri/lps, gran/hertz/history)
 )
 
 missing=()

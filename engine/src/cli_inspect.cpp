@@ -1,4 +1,6 @@
 // `mpdem show`, `status`, `stages`, `export`.
+#include <cerrno>
+#include <cstring>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -22,6 +24,16 @@ TaskRecord FindTask(Cache& cache, const std::string& what) {
   auto matches = cache.FindPrefix(what);
   if (matches.empty()) {
     auto by_label = cache.FindLabel(what);
+    if (by_label.size() > 1) {
+      // Several parameter sets ran under one label (e.g. after --set): the label means the
+      // record the most recent run used, which is what `run` just printed.
+      const std::vector<RunRecord> runs = cache.Runs();  // oldest first
+      for (auto run = runs.rbegin(); run != runs.rend(); ++run)
+        for (const Json& t : run->tasks)
+          if (t.value("label", "") == what)
+            for (const TaskRecord& r : by_label)
+              if (r.key == t.value("key", "")) return r;
+    }
     if (!by_label.empty()) return by_label.front();  // the newest record of that label
     throw UserError("no recorded task matches '" + what + "' in " + cache.dir().string());
   }
@@ -344,7 +356,7 @@ void ExportXdmf(const ArtifactReader& in, const fs::path& xmf) {
     by_name[s.name].push_back(s);
   }
   std::ofstream o(xmf);
-  if (!o) throw UserError(xmf.string() + ": cannot write");
+  if (!o) throw UserError(xmf.string() + ": cannot write: " + std::strerror(errno));
   o << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n  <Domain>\n";
   for (const auto& name : order) {
     auto& list = by_name[name];
@@ -378,7 +390,7 @@ int DoExport(const std::string& cache_dir, const std::string& what, const std::s
   std::ofstream file;
   if (!output.empty()) {
     file.open(output);
-    if (!file) throw UserError(output + ": cannot write");
+    if (!file) throw UserError(output + ": cannot write: " + std::strerror(errno));
   }
   std::ostream& out = output.empty() ? std::cout : file;
   if (format == "csv")

@@ -1,5 +1,7 @@
 #include "lock_file.h"
 
+#include <cerrno>
+#include <cstring>
 #include <ctime>
 #include <fstream>
 
@@ -63,7 +65,7 @@ void WriteJsonFile(const fs::path& path, const Json& value) {
   const fs::path tmp = path.string() + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw UserError(path.string() + ": cannot write");
+    if (!out) throw UserError(path.string() + ": cannot write: " + std::strerror(errno));
     out << value.dump(2) << "\n";
     if (!out) throw UserError(path.string() + ": write failed");
   }

@@ -1,5 +1,7 @@
 #include "report_files.h"
 
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 #include <stdexcept>
@@ -73,7 +75,7 @@ std::vector<fs::path> ExportArtifactFiles(const fs::path& artifact, const fs::pa
     std::error_code ec;
     fs::create_directories(out.parent_path(), ec);
     std::ofstream f(out, std::ios::binary | std::ios::trunc);
-    if (!f) throw UserError(out.string() + ": cannot write");
+    if (!f) throw UserError(out.string() + ": cannot write: " + std::strerror(errno));
     f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
     if (!f) throw UserError(out.string() + ": write failed");
     written.push_back(out);

@@ -17,6 +17,12 @@ contains out "2 to compute"
 expect_exit 0 "$MPDEM" run m.json --set d.milliseconds=1 --json
 expect_eq 2 "$(count computed out)" "computed after changing d"
 expect_eq '["d","e"]' "$(jq -c '[.tasks[] | select(.status == "computed") | .stage] | sort' out)" "recomputed stages"
+# A label names the record of the most recent run that used it, even when that run reused an
+# older record (d's original parameters are cached from the first run).
+expect_exit 0 "$MPDEM" run m.json --json
+key_d=$(jq -r '.tasks[] | select(.label == "d") | .key' out)
+expect_exit 0 "$MPDEM" show d --json
+expect_eq "$key_d" "$(jq -r .key out)" "show d after rerunning the original parameters"
 # Changing a swept upstream recomputes it and everything downstream of it, nothing else.
 sed -i 's/"value": \[1, 2\]/"value": [1, 3]/' m.json
 expect_exit 0 "$MPDEM" run m.json --json
