@@ -8,46 +8,18 @@
 
 #include "mpdem/engine/artifact.h"
 #include "mpdem/engine/error.h"
+#include "mpdem/engine/stored_files.h"
 #include "results_source.h"
 
 namespace mpdem::engine {
 
 namespace fs = std::filesystem;
 
-std::string DecodeBase64(const std::string& text) {
-  if (text.size() % 4 != 0)
-    throw std::invalid_argument("base64: length " + std::to_string(text.size()) +
-                                " is not a multiple of 4");
-  auto value = [&](std::size_t i) -> int {
-    const char c = text[i];
-    if (c >= 'A' && c <= 'Z') return c - 'A';
-    if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-    if (c >= '0' && c <= '9') return c - '0' + 52;
-    if (c == '+') return 62;
-    if (c == '/') return 63;
-    throw std::invalid_argument("base64: invalid character at offset " + std::to_string(i));
-  };
-  std::string out;
-  out.reserve(text.size() / 4 * 3);
-  for (std::size_t i = 0; i < text.size(); i += 4) {
-    const bool last = i + 4 == text.size();
-    const int pad = last ? (text[i + 3] == '=') + (text[i + 2] == '=') : 0;
-    if (pad == 1 && text[i + 2] == '=') throw std::invalid_argument("base64: bad padding");
-    const int a = value(i), b = value(i + 1);
-    const int c = pad >= 2 ? 0 : value(i + 2), d = pad >= 1 ? 0 : value(i + 3);
-    const unsigned n = (unsigned(a) << 18) | (unsigned(b) << 12) | (unsigned(c) << 6) | unsigned(d);
-    out.push_back(static_cast<char>((n >> 16) & 0xFF));
-    if (pad < 2) out.push_back(static_cast<char>((n >> 8) & 0xFF));
-    if (pad < 1) out.push_back(static_cast<char>(n & 0xFF));
-  }
-  return out;
-}
-
 std::vector<fs::path> ExportArtifactFiles(const fs::path& artifact, const fs::path& dir) {
   const ArtifactReader reader(artifact);
   std::vector<fs::path> written;
   for (const auto& path : reader.DatasetPaths()) {
-    if (path.rfind("files/", 0) != 0) continue;
+    if (path.rfind(kFilesGroup, 0) != 0) continue;
     const std::string where = artifact.string() + ": dataset " + path;
     const fs::path name = fs::path(path.substr(6)).lexically_normal();
     if (name.empty() || name.is_absolute() || *name.begin() == "..")
@@ -57,13 +29,13 @@ std::vector<fs::path> ExportArtifactFiles(const fs::path& artifact, const fs::pa
       throw TaskError(where + ": expected one string (the file's content), found " +
                       std::to_string(content.size()));
     const std::string encoding =
-        reader.HasAttribute(path, "encoding") ? reader.ReadAttributeString(path, "encoding") : "";
+        reader.HasAttribute(path, kEncodingAttribute) ? reader.ReadAttributeString(path, kEncodingAttribute) : "";
     std::string bytes;
     if (encoding == "utf-8") {
       bytes = content[0];
     } else if (encoding == "base64") {
       try {
-        bytes = DecodeBase64(content[0]);
+        bytes = Base64Decode(content[0]);
       } catch (const std::invalid_argument& e) {
         throw TaskError(where + ": " + e.what());
       }

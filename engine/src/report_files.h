@@ -1,8 +1,6 @@
-// Report files (issue 6, "Report"): a stage may carry files in its artifact, one string
-// dataset per file, "files/<name>" (a one-element string array holding the whole content),
-// with the attribute "encoding" = "utf-8" (text, stored as is) or "base64" (binary such as
-// PNG; RFC 4648 standard alphabet, '=' padding, no line breaks). <name> may contain '/'
-// for subdirectories; absolute names and ".." are refused.
+// Report files (issue 6, "Report"): writing out the files a stage stored in its artifact, by
+// the convention of mpdem/engine/stored_files.h. The reader also accepts '/' in <name> (for
+// subdirectories); absolute names and ".." are refused.
 //   mpdem export KEY --format files -o DIR     ExportArtifactFiles
 //   mpdem report (MANIFEST | LOCK) -o DIR      every task of kind `report`
 // `report` runs a MANIFEST first (cached tasks are reused, so a finished pipeline costs only

@@ -19,7 +19,7 @@
 #include "mpdem/calibrate/fit/synthetic.h"
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/register.h"
-#include "mpdem/validate/report/report_files.h"
+#include "mpdem/engine/stored_files.h"
 #include "report/report_analysis.h"
 #include "report/report_inputs.h"
 
@@ -28,8 +28,8 @@ namespace {
 
 namespace fs = std::filesystem;
 using engine::Json;
-using validate::report::Base64Decode;
-using validate::report::Base64Encode;
+using engine::Base64Decode;
+using engine::Base64Encode;
 
 // ---------------------------------------------------------------- base64 (RFC 4648 section 10)
 
@@ -261,9 +261,9 @@ struct Fixture {
 
 std::string FileContent(const engine::ArtifactWriter& a, const std::string& name) {
   const auto& ds = a.datasets();
-  auto it = ds.find(std::string(validate::report::kFilesGroup) + name);
+  auto it = ds.find(std::string(engine::kFilesGroup) + name);
   if (it == ds.end() || it->second.str.size() != 1) return "";
-  const auto enc = it->second.attributes.find(validate::report::kEncodingAttribute);
+  const auto enc = it->second.attributes.find(engine::kEncodingAttribute);
   if (enc == it->second.attributes.end()) return "";
   const std::string& e = std::get<std::string>(enc->second);
   return e == "base64" ? Base64Decode(it->second.str[0]) : it->second.str[0];
@@ -373,10 +373,10 @@ TEST(ReportStage, FilesSurviveTheHdf5ArtifactByteForByte) {
   int checked = 0;
   for (const auto& file : out.summary.at("files")) {
     const std::string path =
-        std::string(validate::report::kFilesGroup) + file.at("name").get<std::string>();
+        std::string(engine::kFilesGroup) + file.at("name").get<std::string>();
     const auto stored = r.ReadStrings(path);
     ASSERT_EQ(stored.size(), 1u);
-    const std::string encoding = r.ReadAttributeString(path, validate::report::kEncodingAttribute);
+    const std::string encoding = r.ReadAttributeString(path, engine::kEncodingAttribute);
     const std::string bytes = encoding == "base64" ? Base64Decode(stored[0]) : stored[0];
     EXPECT_EQ(bytes, FileContent(out.artifact, file.at("name")));
     ++checked;

@@ -19,7 +19,7 @@ struct ReportOptions {
   std::string code_version;
 };
 
-// A file of the report, as stored under files/<name> (see report_files.h).
+// A file of the report, as stored under files/<name> (see mpdem/engine/stored_files.h).
 struct ReportFile {
   std::string name;
   std::string media_type;

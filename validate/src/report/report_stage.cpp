@@ -4,14 +4,14 @@
 //   files/<name>   one-element string dataset with the file's content,
 //                  attribute encoding = "base64" (PNG, RFC 4648, no line breaks) or "utf-8"
 //                  (SVG, HTML, Markdown: the text itself), attribute media_type;
-// see include/mpdem/validate/report/report_files.h. `mpdem export KEY --format files` and
+// see engine/include/mpdem/engine/stored_files.h. `mpdem export KEY --format files` and
 // `mpdem report` decode them back into a directory.
 #include <cmath>
 
 #include "../stages.h"
 #include "mpdem/engine/cli.h"
 #include "mpdem/engine/error.h"
-#include "mpdem/validate/report/report_files.h"
+#include "mpdem/engine/stored_files.h"
 #include "report_analysis.h"
 #include "report_build.h"
 
@@ -145,11 +145,11 @@ class ReportStage final : public engine::StageKind {
 
     Json listed = Json::array();
     for (const report::ReportFile& f : files) {
-      const std::string path = std::string(report::kFilesGroup) + f.name;
-      ctx.artifact.WriteStrings(path, {f.binary ? report::Base64Encode(f.content) : f.content});
-      ctx.artifact.SetAttribute(path, report::kEncodingAttribute,
+      const std::string path = std::string(engine::kFilesGroup) + f.name;
+      ctx.artifact.WriteStrings(path, {f.binary ? engine::Base64Encode(f.content) : f.content});
+      ctx.artifact.SetAttribute(path, engine::kEncodingAttribute,
                                 std::string(f.binary ? "base64" : "utf-8"));
-      ctx.artifact.SetAttribute(path, report::kMediaTypeAttribute, f.media_type);
+      ctx.artifact.SetAttribute(path, engine::kMediaTypeAttribute, f.media_type);
       listed.push_back({{"name", f.name},
                         {"encoding", f.binary ? "base64" : "utf-8"},
                         {"media_type", f.media_type},

@@ -1,10 +1,10 @@
-// RFC 4648 base64, for the binary files (PNG) the report stores in its artifact.
+// RFC 4648 base64, for the binary files (PNG) stages store in their artifacts (stored_files.h).
 #include <array>
 #include <stdexcept>
 
-#include "mpdem/validate/report/report_files.h"
+#include "mpdem/engine/stored_files.h"
 
-namespace mpdem::validate::report {
+namespace mpdem::engine {
 
 namespace {
 constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -81,4 +81,4 @@ std::string Base64Decode(std::string_view text) {
   return out;
 }
 
-}  // namespace mpdem::validate::report
+}  // namespace mpdem::engine

@@ -1,6 +1,6 @@
-// How the `report` stage stores its output files inside its (cached) artifact, so that
-// `mpdem export KEY --format files -o DIR` and `mpdem report MANIFEST -o DIR` can write them
-// back out byte for byte.
+// How a stage stores whole files inside its (cached) artifact - the `report` stage stores its
+// plots and pages this way - so that `mpdem export KEY --format files -o DIR` and
+// `mpdem report MANIFEST -o DIR` can write them back out byte for byte.
 //
 // Convention (one dataset per file):
 //   dataset   "files/<name>"  a string dataset of exactly one element, the file's content;
@@ -17,7 +17,7 @@
 #include <string>
 #include <string_view>
 
-namespace mpdem::validate::report {
+namespace mpdem::engine {
 
 inline constexpr const char* kFilesGroup = "files/";
 inline constexpr const char* kEncodingAttribute = "encoding";
@@ -29,4 +29,4 @@ std::string Base64Encode(std::string_view bytes);
 // character that is not valid base64 (or a bad length).
 std::string Base64Decode(std::string_view text);
 
-}  // namespace mpdem::validate::report
+}  // namespace mpdem::engine
