@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "engine_stages.h"
+#include "mpdem/engine/bench_args.h"
 #include "mpdem/engine/error.h"
 #include "lock_file.h"
 #include "plan.h"
@@ -40,13 +41,7 @@ int BenchEngine(const Registry& registry, const std::vector<std::string>& args, 
   app.add_option("--plan-tasks", plan_tasks, "tasks in the planning benchmark")->check(CLI::Range(1, 10000000));
   app.add_option("-j,--jobs", jobs, "parallel tasks in the cold run")->check(CLI::Range(1, 1024));
   app.add_flag("--json", json, "print one JSON object");
-  std::vector<std::string> rev(args.rbegin(), args.rend());
-  try {
-    app.parse(rev);
-  } catch (const CLI::ParseError& e) {
-    std::cerr << "mpdem bench engine: " << e.what() << "\n";
-    return e.get_exit_code() == 0 ? 0 : 2;
-  }
+  if (const auto status = ParseBenchArgs(app, args, out)) return *status;
 
   char tmpl[] = "/tmp/mpdem-bench-engine-XXXXXX";
   if (!mkdtemp(tmpl)) {

@@ -6,6 +6,7 @@
 #include "mpdem/calibrate/fit/csv_import.h"
 #include "mpdem/calibrate/fit/multipoint_fit.h"
 #include "mpdem/calibrate/fit/synthetic.h"
+#include "mpdem/engine/bench_args.h"
 #include "mpdem/engine/error.h"
 
 namespace mpdem::calibrate {
@@ -186,34 +187,18 @@ class MultipointFit final : public engine::StageKind {
 int BenchFit(const std::vector<std::string>& args, std::ostream& out) {
   int residuals = 10000;
   bool json = false;
+  std::string global = "direct_l";
   fit::FitOptions options;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= args.size()) throw UserError("bench fit: " + a + " needs a value");
-      return args[++i];
-    };
-    try {
-      if (a == "--json") json = true;
-      else if (a == "--residuals") residuals = std::stoi(value());
-      else if (a == "--global") {
-        const std::string g = value();
-        const auto v = fit::GlobalSearchFromString(g);
-        if (!v) throw UserError("bench fit: --global expects direct_l, crs2 or none, got '" + g + "'");
-        options.global = *v;
-      } else throw UserError("bench fit: unknown argument '" + a + "' (expected --residuals N, --global G, --json)");
-    } catch (const UserError& e) {
-      out << e.what() << "\n";
-      return 2;
-    } catch (const std::exception&) {
-      out << "bench fit: bad value for " << a << "\n";
-      return 2;
-    }
-  }
-  if (residuals < 60) {
-    out << "bench fit: --residuals must be >= 60\n";
-    return 2;
-  }
+  CLI::App app{"the whole fit (start, global search, LM, covariance) of A, p, m, beta to synthetic "
+               "curves of four loading cases with 1% noise",
+               "mpdem bench fit"};
+  app.add_option("--residuals", residuals, "residuals in the fit (about 6 per load step)")
+      ->check(CLI::Range(60, 10000000));
+  app.add_option("--global", global, "global search before LM")
+      ->check(CLI::IsMember({"direct_l", "crs2", "none"}));
+  app.add_flag("--json", json, "print one JSON object");
+  if (const auto status = engine::ParseBenchArgs(app, args, out)) return *status;
+  options.global = *fit::GlobalSearchFromString(global);
   // uniaxial and triaxial give 1 observation per step, ratio:0 and ratio:0.5 give 2.
   const std::vector<std::string> cases = {"uniaxial", "triaxial", "ratio:0", "ratio:0.5"};
   fit::SyntheticSpec spec;
