@@ -8,6 +8,7 @@
 
 #include <CLI/CLI.hpp>
 #include <chrono>
+#include <cstdio>
 #include <iostream>
 
 #include "engine_stages.h"
@@ -76,10 +77,21 @@ Json Sweep(const std::string& kind, const Json& params, int tasks) {
 }
 
 struct Timed {
-  double seconds = 0.0;
+  double seconds = 0.0;            // wall time of the run
+  double task_seconds_mean = 0.0;  // mean time of one task in its child (compute + publish)
   int computed = 0;
   std::vector<std::string> data_sha256;
 };
+
+// 1-minute load average: the figures only mean something on a machine that is otherwise idle.
+double LoadAverage1Min() {
+  double load = -1.0;
+  if (std::FILE* f = std::fopen("/proc/loadavg", "r")) {
+    if (std::fscanf(f, "%lf", &load) != 1) load = -1.0;
+    std::fclose(f);
+  }
+  return load;
+}
 
 Timed RunOnce(const Registry& registry, const Json& manifest, const fs::path& cache_dir,
               Executor& executor) {
@@ -92,8 +104,13 @@ Timed RunOnce(const Registry& registry, const Json& manifest, const fs::path& ca
   if (r.status != "ok") throw TaskError("bench run failed: status " + r.status);
   for (const auto& s : r.tasks) {
     t.computed += s.status == "computed";
+    t.task_seconds_mean += s.seconds / static_cast<double>(r.tasks.size());
     t.data_sha256.push_back(s.record.data_sha256);
   }
+  // Every task computed: a cached one would make the timing meaningless.
+  if (t.computed != static_cast<int>(r.tasks.size()))
+    throw TaskError("bench run reused cached tasks (" + std::to_string(t.computed) + " of " +
+                    std::to_string(r.tasks.size()) + " computed)");
   return t;
 }
 
@@ -143,6 +160,7 @@ int RunMpiEngineBench(const std::vector<std::string>& args, std::ostream& out) {
   const fs::path dir = tmpl;
   int status = 0;
   Json result;
+  const double load_before = LoadAverage1Min();
   try {
     // 1. Overhead per task.
     const Json sleep_manifest = Sweep("util.sleep", {{"milliseconds", 0}}, tasks);
@@ -183,6 +201,10 @@ int RunMpiEngineBench(const std::vector<std::string>& args, std::ostream& out) {
       two = RunOnce(registry, cpu_manifest, dir / "cpu-2", *ex);
     }
     MPDEM_ASSERT(one.data_sha256 == two.data_sha256, "1- and 2-worker runs gave different data");
+    // Overhead per task: wall time of a cold run of empty tasks divided by their number, at
+    // the same parallelism (workers) on MPI and locally; each task forks a child, writes and
+    // fsyncs its artifact and is recorded in the index. The difference is what MPI adds
+    // (JSON job and result messages, polling hand-over).
     result = {{"ranks", session.size()},
               {"workers", workers},
               {"sleep_tasks", tasks},
@@ -190,12 +212,20 @@ int RunMpiEngineBench(const std::vector<std::string>& args, std::ostream& out) {
               {"mpi_per_task_overhead_seconds", mpi_sleep.seconds / tasks},
               {"local_cold_run_seconds", local_sleep.seconds},
               {"local_per_task_overhead_seconds", local_sleep.seconds / tasks},
+              {"mpi_minus_local_per_task_seconds", (mpi_sleep.seconds - local_sleep.seconds) / tasks},
               {"cpu_tasks", cpu_tasks},
               {"cpu_seconds_per_task", cpu_seconds},
+              {"cpu_spin_iterations", iterations},
               {"cpu_run_1_worker_seconds", one.seconds},
               {"cpu_run_2_workers_seconds", two.seconds},
+              // Task time in its child: equal in both runs when the two tasks of the
+              // 2-worker run did not compete for a core (they do when the machine is loaded).
+              {"cpu_task_seconds_mean_1_worker", one.task_seconds_mean},
+              {"cpu_task_seconds_mean_2_workers", two.task_seconds_mean},
               {"speedup_1_to_2_workers", one.seconds / two.seconds},
-              {"hardware_threads", static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN))}};
+              {"hardware_threads", static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN))},
+              {"loadavg_1min_before", load_before},
+              {"loadavg_1min_after", LoadAverage1Min()}};
   } catch (const std::exception& e) {
     std::cerr << "mpdem bench engine --executor mpi: " << e.what() << "\n";
     status = 1;
@@ -216,7 +246,11 @@ int RunMpiEngineBench(const std::vector<std::string>& args, std::ostream& out) {
         << "  CPU-bound " << cpu_tasks << " x " << cpu_seconds << " s: 1 worker "
         << result["cpu_run_1_worker_seconds"].get<double>() << " s, 2 workers "
         << result["cpu_run_2_workers_seconds"].get<double>() << " s, speed-up "
-        << result["speedup_1_to_2_workers"].get<double>() << "x\n";
+        << result["speedup_1_to_2_workers"].get<double>() << "x (mean task "
+        << result["cpu_task_seconds_mean_1_worker"].get<double>() << " s / "
+        << result["cpu_task_seconds_mean_2_workers"].get<double>() << " s)\n"
+        << "  load average (1 min) before " << load_before << ", after "
+        << result["loadavg_1min_after"].get<double>() << "\n";
   }
   return 0;
 }

@@ -5,8 +5,10 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <iostream>
 #include <optional>
 #include <thread>
 
@@ -19,7 +21,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 // Message tags. Rank 0 -> worker: kJob, kCancel, kPing, kHello, kDetach, kShutdown.
-// Worker -> rank 0: kResult, kHeartbeat, kLog.
+// Worker -> rank 0: kResult, kHeartbeat, kLog, kBye (acknowledges a shutdown without
+// MPI_Finalize).
 enum Tag : int {
   kJob = 1,
   kCancel = 2,
@@ -30,6 +33,7 @@ enum Tag : int {
   kResult = 11,
   kHeartbeat = 12,
   kLog = 13,
+  kBye = 14,
 };
 
 double SecondsSince(Clock::time_point t) {
@@ -101,6 +105,17 @@ void ReapSends(std::vector<std::unique_ptr<PendingSend>>& pending) {
     MPI_Test(&(*it)->request, &done, MPI_STATUS_IGNORE);
     it = done ? pending.erase(it) : it + 1;
   }
+}
+
+// For sends that may never complete (to a lost rank): the request is freed and its buffer
+// deliberately leaked, since MPI may still read it after MPI_Request_free.
+void AbandonSends(std::vector<std::unique_ptr<PendingSend>>& pending) {
+  ReapSends(pending);
+  for (auto& p : pending) {
+    MPI_Request_free(&p->request);
+    (void)p.release();
+  }
+  pending.clear();
 }
 
 Json InputToJson(const InputArtifact& a) {
@@ -211,16 +226,65 @@ MpiSession::MpiSession() {
   MPI_Comm_size(MPI_COMM_WORLD, &size_);
 }
 
+void MpiSession::MarkPeerLost(int rank) {
+  if (std::find(lost_ranks_.begin(), lost_ranks_.end(), rank) == lost_ranks_.end())
+    lost_ranks_.push_back(rank);
+}
+
 MpiSession::~MpiSession() {
-  if (rank_ == 0) {
-    // Eager, tiny messages; requests are freed, not waited for (a lost worker never acks).
-    for (int r = 1; r < size_; ++r) {
-      MPI_Request req;
-      MPI_Isend(nullptr, 0, MPI_CHAR, r, kShutdown, MPI_COMM_WORLD, &req);
-      MPI_Request_free(&req);
+  if (!peer_lost()) {
+    if (rank_ == 0) {
+      // Eager, tiny messages; requests are freed, not waited for.
+      for (int r = 1; r < size_; ++r) {
+        MPI_Request req;
+        MPI_Isend(nullptr, 0, MPI_CHAR, r, kShutdown, MPI_COMM_WORLD, &req);
+        MPI_Request_free(&req);
+      }
+    }
+    MPI_Finalize();
+    return;
+  }
+  // A peer is lost: no MPI_Finalize (see the header). Whatever the process printed must be
+  // out before it leaves, in case the job gets aborted below.
+  std::cout.flush();
+  std::cerr.flush();
+  std::fflush(nullptr);
+  if (rank_ != 0) return;
+  std::vector<int> waiting;
+  const std::string text = Json{{"finalize", false}, {"lost_ranks", lost_ranks_}}.dump();
+  std::vector<std::unique_ptr<PendingSend>> sends;
+  for (int r = 1; r < size_; ++r)
+    if (std::find(lost_ranks_.begin(), lost_ranks_.end(), r) == lost_ranks_.end()) {
+      SendAsync(sends, r, kShutdown, text);
+      waiting.push_back(r);
+    }
+  // Each survivor acknowledges before it leaves, so none is left waiting for a message.
+  const auto start = Clock::now();
+  Backoff backoff;
+  while (!waiting.empty() && SecondsSince(start) < kShutdownAckTimeoutS) {
+    if (auto m = TryReceive(MPI_ANY_SOURCE)) {
+      if (m->tag == kBye) std::erase(waiting, m->source);
+      backoff.Reset();
+    } else {
+      backoff.Sleep();
     }
   }
-  MPI_Finalize();
+  AbandonSends(sends);
+  std::string lost;
+  for (int r : lost_ranks_) lost += (lost.empty() ? "" : ", ") + std::to_string(r);
+  if (waiting.empty()) {
+    std::fprintf(stderr,
+                 "mpdem: MPI rank(s) %s lost: the job ends without MPI_Finalize (collective over "
+                 "all ranks, it would wait for the lost ones)\n",
+                 lost.c_str());
+    return;
+  }
+  std::fprintf(stderr,
+               "mpdem: MPI rank(s) %s lost and %zu worker(s) did not confirm the shutdown "
+               "within %g s: aborting the job (results are written)\n",
+               lost.c_str(), waiting.size(), kShutdownAckTimeoutS);
+  std::fflush(stderr);
+  MPI_Abort(MPI_COMM_WORLD, 1);
 }
 
 // ------------------------------------------------------------------------------ worker
@@ -280,9 +344,17 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
           local->CancelAll();
           current.reset();
           break;
-        case kShutdown:
+        case kShutdown: {
           local->CancelAll();
+          // Empty: a normal end. Otherwise rank 0 lost a peer and the job ends without
+          // MPI_Finalize: acknowledge, so that rank 0 knows this rank is leaving.
+          const Json j = Json::parse(m->text.empty() ? "{}" : m->text);
+          if (!j.value("finalize", true)) {
+            for (int r : j.at("lost_ranks")) session.MarkPeerLost(r);
+            Send(0, kBye, "");
+          }
           return 0;
+        }
         case kJob: {
           const Json j = Json::parse(m->text);
           current_seq = j.at("seq").get<long>();
@@ -315,6 +387,7 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
     if (root_timeout_s > 0 && SecondsSince(last_from_root) > root_timeout_s) {
       std::fprintf(stderr, "mpdem: MPI worker rank %d: no message from rank 0 for %g s; stopping\n",
                    session.rank(), root_timeout_s);
+      session.MarkPeerLost(0);
       return 1;
     }
     if (activity)
@@ -330,7 +403,8 @@ namespace {
 
 class MpiExecutor final : public Executor {
  public:
-  MpiExecutor(MpiSession& session, MpiExecutorOptions options) : options_(std::move(options)) {
+  MpiExecutor(MpiSession& session, MpiExecutorOptions options)
+      : session_(session), options_(std::move(options)) {
     const int available = session.size() - 1;
     if (available < 1)
       throw UserError(
@@ -358,8 +432,7 @@ class MpiExecutor final : public Executor {
     // that silence for a lost rank 0.
     for (const auto& w : workers_)
       if (w.alive) SendAsync(sends_, w.rank, kDetach, "");
-    for (auto& p : sends_)
-      if (p->request != MPI_REQUEST_NULL) MPI_Request_free(&p->request);
+    AbandonSends(sends_);
   }
 
   int slots() const override {
@@ -485,6 +558,7 @@ class MpiExecutor final : public Executor {
       if (!w.alive || !w.busy || SecondsSince(w.last_heard) <= options_.worker_timeout_s) continue;
       w.alive = false;
       w.busy = false;
+      session_.MarkPeerLost(w.rank);
       TaskOutcome o;
       o.index = w.job.index;
       char buf[64];
@@ -505,6 +579,7 @@ class MpiExecutor final : public Executor {
       }
   }
 
+  MpiSession& session_;
   MpiExecutorOptions options_;
   std::vector<Worker> workers_;
   std::vector<std::unique_ptr<PendingSend>> sends_;

@@ -11,7 +11,8 @@
 // worker_timeout_s (killed, node lost) has its task recorded as failed ("rerun to
 // recompute") and is never used again, so no task is computed twice within a run. Open MPI
 // aborts the whole job when a rank dies unless mpirun is given --enable-recovery; with it the
-// run goes on and ends with the usual summary. Without it mpirun sends SIGTERM to rank 0,
+// run goes on, ends with the usual summary, and the job ends without MPI_Finalize (see
+// MpiSession). Without --enable-recovery mpirun sends SIGTERM to rank 0,
 // whose scheduler stops cleanly (claims released, run recorded as interrupted), and a rerun
 // resumes from what was published.
 //
@@ -43,6 +44,16 @@ struct MpiExecutorOptions {
 // MPI_Init on construction, MPI_Finalize on destruction. On rank 0 the destructor first tells
 // every worker to stop, so that any return from `mpdem run` (also a user error while
 // planning) ends the job instead of leaving workers waiting.
+//
+// After a lost rank the job must NOT call MPI_Finalize: it is collective over every rank of
+// MPI_COMM_WORLD (MPI-3.1 §8.7; in Open MPI a PMIx fence), and under `mpirun
+// --enable-recovery` the fence waits for the dead rank forever, or not, depending on how
+// the runtime's handling of the death interleaves with the fence (observed: 5 of 8 runs hung
+// with rank 0 and the surviving worker in ompi_mpi_finalize). So once a peer is marked lost,
+// rank 0's destructor tells the remaining workers to stop without finalizing, waits for
+// their acknowledgement, and every survivor leaves without MPI_Finalize; a worker that does
+// not acknowledge within shutdown_ack_timeout_s gets MPI_Abort (the run's outputs are
+// written and flushed by then).
 class MpiSession {
  public:
   MpiSession();
@@ -54,8 +65,15 @@ class MpiSession {
   int size() const { return size_; }
   bool is_worker() const { return rank_ > 0; }
 
+  // `rank` died or stopped answering: from now on the session ends without MPI_Finalize.
+  void MarkPeerLost(int rank);
+  bool peer_lost() const { return !lost_ranks_.empty(); }
+
+  static constexpr double kShutdownAckTimeoutS = 10.0;
+
  private:
   int rank_ = 0, size_ = 1;
+  std::vector<int> lost_ranks_;  // known lost (on a worker also those rank 0 reported)
 };
 
 // The worker loop of ranks > 0: runs the jobs rank 0 sends until told to stop. Returns the

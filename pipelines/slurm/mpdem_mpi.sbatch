@@ -28,9 +28,10 @@ export OMP_NUM_THREADS=$THREADS
 export OMP_PROC_BIND=false
 
 # --enable-recovery: a rank that dies (node failure, OOM kill) does not abort the job; its
-# task is recorded as failed after --mpi-worker-timeout seconds and the run goes on. Open MPI
-# 4.1 then returns 0 from mpirun whatever happened, so the script reads the run's status
-# from --json. Without it, a lost rank aborts the job; rank 0 stops cleanly and a rerun
+# task is recorded as failed after --mpi-worker-timeout seconds and the run goes on; at the
+# end the surviving ranks leave without MPI_Finalize (it would wait for the lost rank).
+# Open MPI 4.1 then returns 0 from mpirun whatever the ranks returned (rank 0 exits 1), so
+# the script reads the run's status from --json. Without it, a lost rank aborts the job; rank 0 stops cleanly and a rerun
 # resumes from what was published.
 mpirun --enable-recovery --bind-to none \
   "$MPDEM" run "$MANIFEST" --executor mpi --threads-per-task "$THREADS" \

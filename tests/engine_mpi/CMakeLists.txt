@@ -16,8 +16,6 @@ endforeach()
 # The real executable under mpirun (needs `--executor mpi` wired into `mpdem run`).
 add_test(NAME engine_mpi.cli_run COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_cli_test.sh)
 set_tests_properties(engine_mpi.cli_run PROPERTIES ENVIRONMENT "${MPI_TEST_ENV}" TIMEOUT 120 RUN_SERIAL TRUE)
-# KNOWN BUG (issue 7 stays open): killing a worker rank under `mpirun --enable-recovery` passed
-# in one full-suite run (9.6 s) and hung in the next (rank 0 and the surviving worker spinning
-# after the kill, most likely in shutdown/MPI_Finalize with a dead peer). Until that is fixed it
-# runs with `make test-slow` only, with a short timeout so it cannot stall a run.
-set_tests_properties(engine_mpi.killed_worker_then_rerun PROPERTIES LABELS slow TIMEOUT 120)
+# `mpdem bench engine --executor mpi --json` on a tiny sweep: consistent figures, no timing limits.
+add_test(NAME engine_mpi.bench_json COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_bench_test.sh)
+set_tests_properties(engine_mpi.bench_json PROPERTIES ENVIRONMENT "${MPI_TEST_ENV}" TIMEOUT 120 RUN_SERIAL TRUE)

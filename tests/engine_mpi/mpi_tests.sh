@@ -97,21 +97,36 @@ killed_worker_then_rerun)
 {"pipeline": "mpi-kill", "stages": {
   "s": {"kind": "util.sleep", "params": {"milliseconds": 1500}, "sweep": {"value": [1, 2, 3, 4, 5, 6]}}}}
 J
-  "$MPIEXEC" "${mpirun_args[@]}" --enable-recovery "$DRIVER" m.json --cache mpi --executor mpi \
-    --mpi-worker-timeout 3 >run1.json 2>run1.err &
+  # Each rank runs under a small wrapper that records its exit status (mpirun with
+  # --enable-recovery returns 0 whatever the ranks return).
+  "$MPIEXEC" "${mpirun_args[@]}" --enable-recovery \
+    bash -c 'rc=0; "$@" || rc=$?; echo "$rc" >"rank$OMPI_COMM_WORLD_RANK.status"; exit "$rc"' \
+    rank-status "$DRIVER" m.json --cache mpi --executor mpi --mpi-worker-timeout 3 \
+    >run1.json 2>run1.err &
   mpirun_pid=$!
-  # Kill worker rank 1 (not its task's child) while it computes its first task.
+  # Kill worker rank 1 (the rank process under its wrapper, not its task's child) while it
+  # computes its first task.
   sleep 2.2
   victim=""
-  for p in $(pgrep -P "$mpirun_pid"); do
-    if tr '\0' '\n' <"/proc/$p/environ" 2>/dev/null | grep -qx 'OMPI_COMM_WORLD_RANK=1'; then victim=$p; fi
+  for w in $(pgrep -P "$mpirun_pid"); do
+    if tr '\0' '\n' <"/proc/$w/environ" 2>/dev/null | grep -qx 'OMPI_COMM_WORLD_RANK=1'; then
+      victim=$(pgrep -P "$w")
+    fi
   done
   [ -n "$victim" ] || { echo "worker rank 1 not found"; kill "$mpirun_pid"; exit 1; }
   kill -9 "$victim"
   wait "$mpirun_pid" || true
   python3 -c "import json,sys; s=json.load(open('run1.json'))['status']; sys.exit(s!='failed')" ||
     { echo "expected status failed after losing a worker"; cat run1.json run1.err; exit 1; }
-  grep -q "lost" run1.err
+  # Rank 0 exits non-zero and the surviving worker normally; stderr names the lost task.
+  [ "$(cat rank0.status)" = 1 ] && [ "$(cat rank2.status)" = 0 ] ||
+    { echo "exit statuses: rank 0 $(cat rank0.status), rank 2 $(cat rank2.status)"; cat run1.err; exit 1; }
+  python3 - <<'PY'
+import json
+failed = [x["label"] for x in json.load(open("run1.json"))["tasks"] if x["status"] == "failed"]
+err = open("run1.err").read().splitlines()
+assert len(failed) == 1 and any(failed[0] in l and "rank 1 lost" in l for l in err), (failed, err)
+PY
   rc2=$(run_mpi m.json mpi run2.json)
   [ "$rc2" = 0 ] || { echo "rerun exit $rc2"; cat run2.json.err; exit 1; }
   python3 - <<'PY'
