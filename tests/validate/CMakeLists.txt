@@ -5,6 +5,8 @@ add_executable(validate_dem_tests
   test_compare.cpp)
 target_link_libraries(validate_dem_tests PRIVATE mpdem::validate GTest::gtest_main)
 target_compile_definitions(validate_dem_tests PRIVATE MPDEM_SOURCE_DIR="${MPDEM_SOURCE_DIR}")
+# The vectorised pair kernel's private header (its variants are tested directly).
+target_include_directories(validate_dem_tests PRIVATE ${MPDEM_SOURCE_DIR}/validate/src)
 gtest_discover_tests(validate_dem_tests
   TEST_FILTER "-*Slow*"
   PROPERTIES TIMEOUT 300

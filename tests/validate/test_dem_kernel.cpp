@@ -3,10 +3,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
+#include "dem/pair_forces.h"
 #include "mpdem/calibrate/multipoint_law.h"
 #include "mpdem/engine/random.h"
 #include "mpdem/validate/dem.h"
+#include "mpdem/validate/vector_pow.h"
 
 namespace mpdem::validate::dem {
 namespace {
@@ -45,23 +48,33 @@ void CheckTwoGrains(law::Variant variant) {
   const law::Grain g = GrainOf(o, kR);
   const double strains_a[2] = {eps_ab, eps_wall};
   const double strains_b[1] = {eps_ab};
-  const auto state_a = law::ComputeGrainState(law.parameters, g, strains_a, 2);
-  const auto state_b = law::ComputeGrainState(law.parameters, g, strains_b, 1);
-  const double f_ab = law::ContactForce(law.parameters, variant, state_a, eps_ab);
-  const double f_ba = law::ContactForce(law.parameters, variant, state_b, eps_ab);
+  // With the kernel's pow backend (VectorPow: libmvec SIMD pow, tested against std::pow below).
+  double eta_p_a[2], eta_p_b[1];
+  const auto state_a =
+      law::ComputeGrainState(law.parameters, g, strains_a, 2, eta_p_a, VectorPow{});
+  const auto state_b =
+      law::ComputeGrainState(law.parameters, g, strains_b, 1, eta_p_b, VectorPow{});
+  const double f_ab =
+      law::ContactForceFromEtaP(law.parameters, variant, state_a, eps_ab, eta_p_a[0]);
+  const double f_ba =
+      law::ContactForceFromEtaP(law.parameters, variant, state_b, eps_ab, eta_p_b[0]);
   ASSERT_NE(f_ab, f_ba);
-  const double expected = 0.5 * (f_ab + f_ba) + law::HertzForce(law.parameters.hertz_scale, g, eps_ab);
+  const double expected =
+      0.5 * (f_ab + f_ba) + law::HertzForce(law.parameters.hertz_scale, g, eps_ab);
   EXPECT_EQ(system.fz()[1], expected);
   EXPECT_EQ(system.fx()[1], 0.0);
   EXPECT_EQ(system.fy()[1], 0.0);
   // A: the wall pushes it up with F_aA + Hertz, B pushes it down with the pair force.
-  const double f_wall = law::ContactForce(law.parameters, variant, state_a, eps_wall) +
-                        law::HertzForce(law.parameters.hertz_scale, g, eps_wall);
+  const double f_wall =
+      law::ContactForceFromEtaP(law.parameters, variant, state_a, eps_wall, eta_p_a[1]) +
+      law::HertzForce(law.parameters.hertz_scale, g, eps_wall);
   EXPECT_DOUBLE_EQ(system.fz()[0], f_wall - expected);
   EXPECT_EQ(system.loads().bottom_force_N, f_wall);
 }
 
-TEST(DemKernel, TwoGrainsGiveHalfSumOfLawForcesPlusHertzSeed) { CheckTwoGrains(law::Variant::kSeed); }
+TEST(DemKernel, TwoGrainsGiveHalfSumOfLawForcesPlusHertzSeed) {
+  CheckTwoGrains(law::Variant::kSeed);
+}
 TEST(DemKernel, TwoGrainsGiveHalfSumOfLawForcesPlusHertzVariational) {
   CheckTwoGrains(law::Variant::kVariational);
 }
@@ -89,6 +102,116 @@ TEST(DemKernel, PrecomputedEtaPGivesTheSameContactForces) {
   }
 }
 
+// The kernel's batched pow is std::pow to rounding (<= 1 ulp) over the strains a DEM sees and
+// the exponents a fit gives, keeps zeros, and does not depend on where a value sits in the batch.
+TEST(DemKernel, VectorPowIsStdPowToOneUlp) {
+  Random rng(99);
+  std::vector<double> x(1000);
+  for (double& v : x)
+    v = rng.Uniform(0.0, 1.0) < 0.2 ? 0.0 : std::pow(10.0, rng.Uniform(-9.0, 0.0));
+  std::int64_t worst_ulp = 0;
+  for (double p : {0.05, 0.17, 0.5, 1.0, 1.33, 2.9}) {
+    for (int n : {1, 3, 7, 8, 9, 13, 64, 65, 1000}) {
+      std::vector<double> y(x.begin(), x.begin() + n);
+      VectorPow{}(y.data(), n, p);
+      for (int k = 0; k < n; ++k) {
+        if (x[k] == 0.0) {
+          EXPECT_EQ(y[k], 0.0);
+          continue;
+        }
+        const double ref = std::pow(x[k], p);
+        std::int64_t a, b;
+        std::memcpy(&a, &y[k], 8);
+        std::memcpy(&b, &ref, 8);
+        worst_ulp = std::max(worst_ulp, a > b ? a - b : b - a);
+        // Same value whatever the batch around it (n = 1 evaluates x[k] alone).
+        double alone = x[k];
+        VectorPow{}(&alone, 1, p);
+        EXPECT_EQ(alone, y[k]) << "p " << p << " n " << n << " k " << k;
+      }
+    }
+  }
+  EXPECT_LE(worst_ulp, 1) << "backend " << VectorPowBackend();
+}
+
+// The vectorised pair passes give the same bits in every compiled variant (baseline x86-64,
+// AVX2, AVX-512) that this CPU can run: no FMA contraction, no cross-lane sums. Random pairs
+// cover contact, near miss, unloading, sliding, sticking and a fresh (zero) spring.
+TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
+  Random rng(2024);
+  const int grains = 64, pairs = 777;
+  std::vector<double> x(grains), y(grains), z(grains), vx(grains), vy(grains), vz(grains),
+      wx(grains), wy(grains), wz(grains), radius(grains), inv_mass(grains), theta(grains);
+  for (int i = 0; i < grains; ++i) {
+    x[i] = rng.Uniform(0, 4 * kR);
+    y[i] = rng.Uniform(0, 4 * kR);
+    z[i] = rng.Uniform(0, 4 * kR);
+    vx[i] = rng.Uniform(-0.1, 0.1);
+    vy[i] = rng.Uniform(-0.1, 0.1);
+    vz[i] = rng.Uniform(-0.1, 0.1);
+    wx[i] = rng.Uniform(-100, 100);
+    wy[i] = rng.Uniform(-100, 100);
+    wz[i] = rng.Uniform(-100, 100);
+    radius[i] = kR * (i % 3 == 0 ? 1.0 : rng.Uniform(0.9, 1.1));
+    inv_mass[i] = 1.0 / (1560 * 4.0 / 3.0 * M_PI * std::pow(radius[i], 3));
+    theta[i] = rng.Uniform(0.0, 0.3);
+  }
+  std::vector<std::uint32_t> lower(pairs), upper(pairs);
+  std::vector<float> strain_max(pairs), sx(pairs), sy(pairs), sz(pairs);
+  std::vector<double> slot(4 * pairs), inv_distance(pairs);
+  for (int k = 0; k < pairs; ++k) {
+    lower[k] = static_cast<std::uint32_t>(rng.Uniform(0, grains - 1));
+    upper[k] = std::min<std::uint32_t>(
+        grains - 1, lower[k] + 1 + static_cast<std::uint32_t>(rng.Uniform(0, 5)));
+    strain_max[k] = k % 4 == 0 ? 0.0f : static_cast<float>(rng.Uniform(0.0, 0.4));
+    const double spring = k % 5 == 0 ? 0.0 : rng.Uniform(-1e-5, 1e-5);
+    sx[k] = static_cast<float>(spring);
+    sy[k] = static_cast<float>(-0.5 * spring);
+    sz[k] = static_cast<float>(k % 2 ? 2.0 * spring : 1e-9);
+  }
+  const detail::PairGrains g{x.data(),  y.data(),      z.data(),        vx.data(),
+                             vy.data(), vz.data(),     wx.data(),       wy.data(),
+                             wz.data(), radius.data(), inv_mass.data(), theta.data()};
+  for (bool coulomb : {true, false}) {
+    const detail::PairConstants constants{0.05, 1.0,  5e9, 0.4, 10.0, 2.0 * 0.6 / 1.6, 0.3,
+                                          0.3,  1e-3, 2.7, 0.7, 1e-7, coulomb};
+    std::vector<std::vector<double>> out;
+    std::vector<std::vector<float>> springs;
+    for (int variant = 0; variant < detail::AvailablePairVariants(); ++variant) {
+      std::vector<float> m = strain_max, a = sx, b = sy, c = sz;
+      std::vector<double> sl = slot, inv = inv_distance;
+      // Pass 0 on positions, then made-up law forces for pass 2 (F_ji of both sides).
+      const double largest = detail::PairStrainsVariant(
+          variant, g, 10.0, lower.data(), upper.data(), 0, pairs, m.data(), sl.data());
+      for (int k = 0; k < pairs; ++k) {
+        sl[4 * k + 1] = 1e3 * std::max(0.0, sl[4 * k] + 0.01);
+        sl[4 * k + 2] = k % 7 == 0 ? 0.0 : 2e3 * std::max(0.0, sl[4 * k] + 0.02);
+      }
+      detail::PairForcesVariant(
+          variant, constants, g, lower.data(), upper.data(), 0, pairs,
+          detail::PairSlots{sl.data(), inv.data(), a.data(), b.data(), c.data()});
+      sl.push_back(largest);
+      sl.insert(sl.end(), inv.begin(), inv.end());
+      out.push_back(sl);
+      m.insert(m.end(), a.begin(), a.end());
+      m.insert(m.end(), b.begin(), b.end());
+      m.insert(m.end(), c.begin(), c.end());
+      springs.push_back(m);
+    }
+    int active = 0;
+    for (int k = 0; k < pairs; ++k) active += out[0][4 * k + 3] > 0.0;
+    EXPECT_GT(active, 50);
+    EXPECT_LT(active, pairs);
+    for (std::size_t v = 1; v < out.size(); ++v) {
+      EXPECT_EQ(std::memcmp(out[v].data(), out[0].data(), out[0].size() * sizeof(double)), 0)
+          << "variant " << v;
+      EXPECT_EQ(
+          std::memcmp(springs[v].data(), springs[0].data(), springs[0].size() * sizeof(float)), 0)
+          << "variant " << v;
+    }
+  }
+}
+
 TEST(DemKernel, GrainBetweenTwoWallsGivesPlateForce) {
   Options o;
   LawSetup law;
@@ -101,10 +224,17 @@ TEST(DemKernel, GrainBetweenTwoWallsGivesPlateForce) {
   system.ComputeForces(1);
   const double e_bottom = (kR - (0.0 - w.bottom_z_m)) / kR, e_ram = (kR - (w.ram_z_m - 0.0)) / kR;
   const double strains[2] = {e_bottom, e_ram};
-  double force[2];
-  law::PlateForces(law.parameters, law.variant, GrainOf(o, kR), true, strains, 2, force);
+  // Exactly the law with the kernel's pow backend, and the fit's PlateForces to rounding.
+  double eta_p[2], force[2], plate_force[2];
+  const law::Grain grain = GrainOf(o, kR);
+  const auto state = law::ComputeGrainState(law.parameters, grain, strains, 2, eta_p, VectorPow{});
+  for (int k = 0; k < 2; ++k)
+    force[k] = law::ContactForceFromEtaP(law.parameters, law.variant, state, strains[k], eta_p[k]) +
+               law::HertzForce(law.parameters.hertz_scale, grain, strains[k]);
+  law::PlateForces(law.parameters, law.variant, grain, true, strains, 2, plate_force);
   EXPECT_EQ(system.loads().ram_force_N, force[1]);
   EXPECT_EQ(system.loads().bottom_force_N, force[0]);
+  for (int k = 0; k < 2; ++k) EXPECT_NEAR(force[k], plate_force[k], 4e-16 * plate_force[k]);
   EXPECT_GT(force[1], 0.0);
   EXPECT_NEAR(system.fz()[0], 0.0, 1e-12 * force[1]);
 }
@@ -213,7 +343,8 @@ TEST(DemKernel, UnloadingFollowsTheStifferPath) {
     const double eps_eff = std::max(0.1 - s * 0.01, 0.09 - 0.1 * (1 - 1 / s));
     const double strains[2] = {0.0, eps_eff};
     double f[2];
-    law::PlateForces(LawSetup{}.parameters, law::Variant::kSeed, GrainOf(o, kR), true, strains, 2, f);
+    law::PlateForces(LawSetup{}.parameters, law::Variant::kSeed, GrainOf(o, kR), true, strains, 2,
+                     f);
     EXPECT_NEAR(unloaded, f[1], 1e-9 * loaded) << "S = " << s;
     if (s > 1) {
       EXPECT_LT(unloaded, 0.5 * loaded);

@@ -10,10 +10,12 @@
 #include <limits>
 #include <sstream>
 
+#include "mpdem/engine/bench_args.h"
 #include "mpdem/engine/error.h"
 #include "mpdem/engine/random.h"
 #include "mpdem/validate/compaction.h"
 #include "mpdem/validate/compare.h"
+#include "mpdem/validate/vector_pow.h"
 #include "stages.h"
 
 namespace mpdem::validate {
@@ -79,7 +81,8 @@ double DerivedDieRadius(int grains, double radius_m, double aspect_ratio, double
 class DieCompactionStage final : public engine::StageKind {
  public:
   std::string name() const override { return "validate.die_compaction"; }
-  int version() const override { return 1; }
+  // 2: one-pass pair list, SIMD pow (results differ from version 1 in the last bits).
+  int version() const override { return 2; }
   std::string doc() const override {
     return "DEM die compaction with the multipoint law: random loose packing in a cylindrical die, "
            "ram loading to max_axial_stress_Pa and unloading; time series of stresses and density, "
@@ -368,20 +371,6 @@ class CompareStage final : public engine::StageKind {
   }
 };
 
-double ParseNumberArg(const std::vector<std::string>& args, std::size_t& k, const std::string& name) {
-  if (k + 1 >= args.size()) throw UserError("bench dem: " + name + " needs a value");
-  const std::string v = args[++k];
-  std::size_t used = 0;
-  double x = 0;
-  try {
-    x = std::stod(v, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != v.size() || used == 0) throw UserError("bench dem: " + name + " '" + v + "' is not a number");
-  return x;
-}
-
 }  // namespace
 
 Json CompareWithReference(const Json& p, const std::vector<double>& axial_all,
@@ -534,24 +523,31 @@ std::unique_ptr<engine::StageKind> MakeDieCompactionStage() { return std::make_u
 std::unique_ptr<engine::StageKind> MakeCompareStage() { return std::make_unique<CompareStage>(); }
 
 BenchPacking DenseBenchPacking(int grains, double radius_m) {
-  // Cylinder of about equal height and diameter holding `grains` lattice sites.
-  const double a = 0.98 * 2.0 * radius_m;
-  const double site_volume = a * a * a;
+  // Body-centred cubic lattice, nearest neighbours at 0.98 diameters (contact strain 0.02):
+  // 8 contacts per interior grain, solid fraction 0.680 / 0.98^3 = 0.72. (A simple cubic
+  // lattice has 6 and left the benchmark at coordination 5.7 after the die surface.) The
+  // lattice is built layer by layer along z, body-centre layers between corner layers, in a
+  // cylinder of about equal height and diameter; the grains are in lattice order.
+  const double spacing = 0.98 * 2.0 * radius_m;              // nearest-neighbour distance
+  const double a = 2.0 * spacing / std::sqrt(3.0);           // cubic cell edge
+  const double site_volume = 0.5 * a * a * a;                // two sites per cell
   const double die_radius = std::cbrt(grains * site_volume / (2.0 * kPi)) + a;
-  const int across = static_cast<int>(2.0 * die_radius / a) + 1;
+  const int across = static_cast<int>(2.0 * die_radius / a) + 2;
   BenchPacking b;
   Random rng(12345, 0x42454E43);
-  const double rho_max = die_radius - radius_m * 0.99;
-  for (int k = 0; static_cast<int>(b.x_m.size()) < grains; ++k)
+  const double rho_max = die_radius - radius_m * 0.99;  // wall contacts at strain 0.01
+  for (int layer = 0; static_cast<int>(b.x_m.size()) < grains; ++layer) {
+    const double shift = (layer % 2) * 0.5 * a;
     for (int j = 0; j < across && static_cast<int>(b.x_m.size()) < grains; ++j)
       for (int i = 0; i < across && static_cast<int>(b.x_m.size()) < grains; ++i) {
-        const double x = (i - 0.5 * (across - 1)) * a, y = (j - 0.5 * (across - 1)) * a;
+        const double x = (i - 0.5 * (across - 1)) * a + shift, y = (j - 0.5 * (across - 1)) * a + shift;
         if (std::sqrt(x * x + y * y) > rho_max) continue;
         b.x_m.push_back(x + rng.Uniform(-1, 1) * 0.002 * radius_m);
         b.y_m.push_back(y + rng.Uniform(-1, 1) * 0.002 * radius_m);
-        b.z_m.push_back(radius_m * 0.99 + k * a + rng.Uniform(-1, 1) * 0.002 * radius_m);
+        b.z_m.push_back(radius_m * 0.99 + layer * 0.5 * a + rng.Uniform(-1, 1) * 0.002 * radius_m);
         b.radius_m.push_back(radius_m);
       }
+  }
   double z_top = 0.0;
   for (double z : b.z_m) z_top = std::max(z_top, z);
   b.walls.cylinder_radius_m = die_radius;
@@ -564,21 +560,15 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
   int grains = 10000, steps = 200, threads = 1;
   bool json = false;
   std::string lammps_file;
-  try {
-    for (std::size_t k = 0; k < args.size(); ++k) {
-      if (args[k] == "--grains") grains = static_cast<int>(ParseNumberArg(args, k, "--grains"));
-      else if (args[k] == "--steps") steps = static_cast<int>(ParseNumberArg(args, k, "--steps"));
-      else if (args[k] == "--threads") threads = static_cast<int>(ParseNumberArg(args, k, "--threads"));
-      else if (args[k] == "--json") json = true;
-      else if (args[k] == "--write-lammps" && k + 1 < args.size()) lammps_file = args[++k];
-      else throw UserError("bench dem: unknown argument '" + args[k] +
-                           "' (--grains N --steps S --threads T --json --write-lammps FILE)");
-    }
-    if (grains < 1 || steps < 1 || threads < 1) throw UserError("bench dem: grains, steps, threads must be >= 1");
-  } catch (const UserError& e) {
-    out << e.what() << "\n";
-    return 2;
-  }
+  CLI::App app{"DEM force evaluation and time step per particle-step on a dense packing "
+               "(body-centred cubic at 0.98 diameters) in a die",
+               "mpdem bench dem"};
+  app.add_option("--grains", grains, "grains in the packing")->check(CLI::Range(1, 100000000));
+  app.add_option("--steps", steps, "time steps measured")->check(CLI::Range(1, 100000000));
+  app.add_option("--threads", threads, "OpenMP threads")->check(CLI::Range(1, 1024));
+  app.add_flag("--json", json, "print one JSON object");
+  app.add_option("--write-lammps", lammps_file, "also write the packing as a LAMMPS data file (the peer's input)");
+  if (const auto status = engine::ParseBenchArgs(app, args, out)) return *status;
   const double radius = 5e-4;
   BenchPacking b = DenseBenchPacking(grains, radius);
   if (!lammps_file.empty()) {
@@ -592,7 +582,9 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
       f << i + 1 << " 1 " << 2.0 * b.radius_m[i] << " 1560 " << b.x_m[i] << " " << b.y_m[i] << " " << b.z_m[i] << "\n";
   }
   dem::Options options;
-  dem::System system(options, dem::LawSetup{}, b.walls, b.x_m, b.y_m, b.z_m, b.radius_m);
+  // The packing moves into the system (no second copy in the peak RSS).
+  dem::System system(options, dem::LawSetup{}, b.walls, std::move(b.x_m), std::move(b.y_m), std::move(b.z_m),
+                     std::move(b.radius_m));
   system.Step(threads);  // warm-up: lists built, pages touched
   const auto start = std::chrono::steady_clock::now();
   for (int s = 0; s < steps; ++s) system.Step(threads);
@@ -610,6 +602,7 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
            {"peak_rss_bytes", rss},
            {"array_bytes_per_grain", static_cast<double>(system.MemoryBytes()) / grains},
            {"neighbour_rebuilds", system.rebuilds() - 1},
+           {"pow_backend", dem::VectorPowBackend()},
            {"die_radius_m", b.walls.cylinder_radius_m},
            {"ram_z_m", b.walls.ram_z_m}};
     out << j.dump() << "\n";

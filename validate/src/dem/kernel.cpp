@@ -1,5 +1,5 @@
-// DEM kernel: neighbour lists, the three force/update passes, measures. See dem.h for the
-// model and the determinism rules.
+// DEM kernel: neighbour lists, the five passes of a step (the two per-pair ones in
+// pair_forces.cpp), measures. See dem.h for the model and the determinism rules.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -8,6 +8,8 @@
 
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/dem.h"
+#include "mpdem/validate/vector_pow.h"
+#include "pair_forces.h"
 
 namespace mpdem::validate::dem {
 namespace {
@@ -38,17 +40,22 @@ std::string Bad(const std::string& field, double value, const std::string& why) 
 inline Vec3 CoulombSpring(float* spring, Vec3 n, Vec3 v_t, double dt, double k_t, double mu,
                           double normal_force_N) {
   Vec3 s{spring[0], spring[1], spring[2]};
-  const double len0 = std::sqrt(Dot(s, s));
-  s = s - Dot(s, n) * n;
-  const double len1 = std::sqrt(Dot(s, s));
-  if (len1 > 0.0) s = (len0 / len1) * s;
+  const double s2 = Dot(s, s);
+  if (s2 > 0.0) {
+    // Rotate into the current tangent plane, keeping the length: s <- |s| s_t / |s_t|.
+    const Vec3 s_t = s - Dot(s, n) * n;
+    const double s_t2 = Dot(s_t, s_t);
+    s = s_t2 > 0.0 ? std::sqrt(s2 / s_t2) * s_t : s_t;
+  }
   s = s + dt * v_t;
   Vec3 f = k_t * s;
-  const double f_len = std::sqrt(Dot(f, f));
+  const double f2 = Dot(f, f);
   const double f_max = mu * normal_force_N;
-  if (f_len > f_max) {
-    f = (f_max / f_len) * f;
-    s = (1.0 / k_t) * f;
+  if (f2 > f_max * f_max) {
+    // Sliding: |F_t| = mu F_n, the spring shortened to match (s = F_t / k_t).
+    const double scale = f_max / std::sqrt(f2);
+    f = scale * f;
+    s = scale * s;
   }
   spring[0] = static_cast<float>(s.x);
   spring[1] = static_cast<float>(s.y);
@@ -58,7 +65,9 @@ inline Vec3 CoulombSpring(float* spring, Vec3 n, Vec3 v_t, double dt, double k_t
 
 }  // namespace
 
-std::string ToString(Friction friction) { return friction == Friction::kCoulomb ? "coulomb" : "drag"; }
+std::string ToString(Friction friction) {
+  return friction == Friction::kCoulomb ? "coulomb" : "drag";
+}
 std::optional<Friction> FrictionFromString(const std::string& name) {
   if (name == "coulomb") return Friction::kCoulomb;
   if (name == "drag") return Friction::kDrag;
@@ -70,10 +79,12 @@ std::optional<std::string> Options::Validate() const {
   if (!(poisson_ratio > -1 && poisson_ratio < 0.5))
     return Bad("poisson_ratio", poisson_ratio, "must lie in (-1, 0.5)");
   if (!(density_kg_per_m3 > 0)) return Bad("density_kg_per_m3", density_kg_per_m3, "must be > 0");
-  if (!(normal_damping_ratio >= 0)) return Bad("normal_damping_ratio", normal_damping_ratio, "must be >= 0");
+  if (!(normal_damping_ratio >= 0))
+    return Bad("normal_damping_ratio", normal_damping_ratio, "must be >= 0");
   if (!(friction_grain >= 0)) return Bad("friction_grain", friction_grain, "must be >= 0");
   if (!(friction_wall >= 0)) return Bad("friction_wall", friction_wall, "must be >= 0");
-  if (!(drag_damping_ratio >= 0)) return Bad("drag_damping_ratio", drag_damping_ratio, "must be >= 0");
+  if (!(drag_damping_ratio >= 0))
+    return Bad("drag_damping_ratio", drag_damping_ratio, "must be >= 0");
   if (!(mass_scaling >= 1)) return Bad("mass_scaling", mass_scaling, "must be >= 1");
   if (!(unloading_stiffness_ratio >= 1))
     return Bad("unloading_stiffness_ratio", unloading_stiffness_ratio, "must be >= 1");
@@ -86,16 +97,22 @@ std::optional<std::string> Options::Validate() const {
 
 System::System(Options options, LawSetup law, Walls walls, std::vector<double> x_m,
                std::vector<double> y_m, std::vector<double> z_m, std::vector<double> radius_m)
-    : options_(options), law_(law), walls_(walls), x_(std::move(x_m)), y_(std::move(y_m)),
-      z_(std::move(z_m)), radius_(std::move(radius_m)) {
+    : options_(options),
+      law_(law),
+      walls_(walls),
+      x_(std::move(x_m)),
+      y_(std::move(y_m)),
+      z_(std::move(z_m)),
+      radius_(std::move(radius_m)) {
   if (auto message = options_.Validate()) throw UserError("dem options: " + *message);
+  for (auto* v : {&x_, &y_, &z_, &radius_}) v->shrink_to_fit();  // moved-in vectors may carry slack
   const std::size_t n = x_.size();
   MPDEM_ASSERT(y_.size() == n && z_.size() == n && radius_.size() == n, "array sizes differ");
   bulk_modulus_Pa_ = options_.youngs_modulus_Pa / (3.0 * (1.0 - 2.0 * options_.poisson_ratio));
   const auto& lp = law_.parameters;
   stiffness_exponent_ = std::max(1.5, lp.p + lp.m * (lp.p + 1.0));
-  for (auto* v : {&vx_, &vy_, &vz_, &wx_, &wy_, &wz_, &fx_, &fy_, &fz_, &tx_, &ty_, &tz_, &theta_,
-                  &tau_, &pressure_, &sum_eta_p_, &inv_mass_, &inv_inertia_})
+  for (auto* v : {&vx_, &vy_, &vz_, &wx_, &wy_, &wz_, &fx_, &fy_, &fz_, &theta_, &tau_, &pressure_,
+                  &sum_eta_p_, &inv_mass_, &inv_inertia_})
     v->assign(n, 0.0);
   wall_strain_max_.assign(n * kWalls, 0.0f);
   wall_spring_.assign(n * kWalls * 3, 0.0f);
@@ -103,7 +120,8 @@ System::System(Options options, LawSetup law, Walls walls, std::vector<double> x
   for (std::size_t i = 0; i < n; ++i) {
     const double r = radius_[i];
     MPDEM_ASSERT(r > 0, "grain radius must be positive");
-    const double mass = options_.mass_scaling * options_.density_kg_per_m3 * 4.0 / 3.0 * kPi * r * r * r;
+    const double mass =
+        options_.mass_scaling * options_.density_kg_per_m3 * 4.0 / 3.0 * kPi * r * r * r;
     inv_mass_[i] = 1.0 / mass;
     inv_inertia_[i] = 1.0 / (0.4 * mass * r * r);
     r_min = std::min(r_min, r);
@@ -112,7 +130,8 @@ System::System(Options options, LawSetup law, Walls walls, std::vector<double> x
   skin_m_ = n > 0 ? options_.skin_fraction * 2.0 * r_sum / static_cast<double>(n) : 0.0;
   // Largest step: a grain held by 12 Hertz contacts at strain 0.01 (nothing softer matters).
   if (n > 0) {
-    const double e_star = options_.youngs_modulus_Pa / (1 - options_.poisson_ratio * options_.poisson_ratio);
+    const double e_star =
+        options_.youngs_modulus_Pa / (1 - options_.poisson_ratio * options_.poisson_ratio);
     const double k_ref = 12.0 * 1.5 * (4.0 / 3.0) * e_star * r_min * std::sqrt(0.01) / 2.0;
     const double m_min = options_.mass_scaling * options_.density_kg_per_m3 * 4.0 / 3.0 * kPi *
                          r_min * r_min * r_min;
@@ -123,14 +142,20 @@ System::System(Options options, LawSetup law, Walls walls, std::vector<double> x
 
 double System::Mass(int i) const { return 1.0 / inv_mass_[i]; }
 
-double System::EffectiveStrain(double strain, float& strain_max, bool update) const {
-  if (update && strain > static_cast<double>(strain_max)) {
-    // Rounded down, so that on the loading branch strain >= eps_max and the virgin law is
-    // evaluated at exactly the current strain.
-    float stored = static_cast<float>(strain);
-    if (static_cast<double>(stored) > strain) stored = std::nextafter(stored, -1.0f);
-    strain_max = stored;
-  }
+namespace {
+// The stored maximum strain after seeing `strain`: rounded down to float, so that on the
+// loading branch strain >= eps_max and the virgin law is evaluated at exactly the current
+// strain. A pure function, so both grains of a pair (pass 1) and the pair's owner (pass 2,
+// which stores it) get the same value.
+inline float UpdatedStrainMax(double strain, float stored) {
+  if (!(strain > static_cast<double>(stored))) return stored;
+  float updated = static_cast<float>(strain);
+  if (static_cast<double>(updated) > strain) updated = std::nextafter(updated, -1.0f);
+  return updated;
+}
+}  // namespace
+
+double System::EffectiveStrain(double strain, float strain_max) const {
   const double e_max = strain_max;
   if (strain >= e_max) return strain;
   const double s = options_.unloading_stiffness_ratio;
@@ -138,15 +163,9 @@ double System::EffectiveStrain(double strain, float& strain_max, bool update) co
 }
 
 bool System::NeedsRebuild() const {
-  if (offsets_.empty()) return true;
+  if (pair_offsets_.empty()) return true;
   if (law_.parameters.beta * max_theta_ > list_reach_) return true;
-  const double limit2 = 0.25 * skin_m_ * skin_m_;
-  const int n = size();
-  for (int i = 0; i < n; ++i) {
-    const double dx = x_[i] - x0_[i], dy = y_[i] - y0_[i], dz = z_[i] - z0_[i];
-    if (dx * dx + dy * dy + dz * dz > limit2) return true;
-  }
-  return false;
+  return moved_past_skin_;
 }
 
 void System::BuildNeighbours(int threads) {
@@ -190,7 +209,8 @@ void System::BuildNeighbours(int threads) {
     for (int i = 0; i < n; ++i) cell_grain[fill[grain_cell[i]]++] = i;
   }
   const double reach = list_reach_, skin = skin_m_;
-  // Visits every j != i within the list cutoff of i, in cell order.
+  // Visits every j != i within the list cutoff of i, in cell order. The test is symmetric in
+  // i and j, so the half list and the upper lists describe the same pairs.
   auto for_neighbours = [&](int i, auto&& visit) {
     const int c = grain_cell[i];
     const int ix = c % nx, iy = (c / nx) % ny, iz = c / (nx * ny);
@@ -207,53 +227,82 @@ void System::BuildNeighbours(int threads) {
           }
         }
   };
-  std::vector<std::int64_t> offsets(n + 1, 0);
+  std::vector<std::uint64_t> lower_count(n + 1, 0), upper_count(n + 1, 0);
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (int i = 0; i < n; ++i) {
-    std::int64_t count = 0;
-    for_neighbours(i, [&](int) { ++count; });
-    offsets[i + 1] = count;
+    std::uint64_t below = 0, above = 0;
+    for_neighbours(i, [&](int j) { ++(j > i ? above : below); });
+    lower_count[i + 1] = above;
+    upper_count[i + 1] = below;
   }
-  for (int i = 0; i < n; ++i) offsets[i + 1] += offsets[i];
-  std::vector<std::int32_t> neighbour(offsets[n]);
-  std::vector<float> strain_max(offsets[n], 0.0f), spring(3 * offsets[n], 0.0f);
+  for (int i = 0; i < n; ++i) {
+    lower_count[i + 1] += lower_count[i];
+    upper_count[i + 1] += upper_count[i];
+  }
+  const std::uint64_t pairs = lower_count[n];
+  // 32-bit indices, and 4 slot numbers per pair (4 k < 2^32).
+  if (pairs >= (std::uint64_t{1} << 30))
+    throw TaskError("dem: " + std::to_string(pairs) +
+                    " neighbour pairs exceed the 32-bit list index (2^30)");
+  MPDEM_ASSERT(upper_count[n] == pairs, "neighbour search is not symmetric");
+  std::vector<std::uint32_t> offsets(lower_count.begin(), lower_count.end());
+  std::vector<std::uint32_t> upper_offsets(upper_count.begin(), upper_count.end());
+  std::vector<std::uint32_t> pair_j(pairs), upper_partner(pairs), upper_pair(pairs);
+  std::vector<float> strain_max(pairs, 0.0f), spring_x(pairs, 0.0f), spring_y(pairs, 0.0f),
+      spring_z(pairs, 0.0f);
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (int i = 0; i < n; ++i) {
-    std::int64_t e = offsets[i];
-    for_neighbours(i, [&](int j) { neighbour[e++] = j; });
-    std::sort(neighbour.begin() + offsets[i], neighbour.begin() + offsets[i + 1]);
+    std::uint32_t e = offsets[i], u = upper_offsets[i];
+    for_neighbours(i, [&](int j) {
+      if (j > i)
+        pair_j[e++] = static_cast<std::uint32_t>(j);
+      else
+        upper_partner[u++] = static_cast<std::uint32_t>(j);
+    });
+    std::sort(pair_j.begin() + offsets[i], pair_j.begin() + offsets[i + 1]);
+    std::sort(upper_partner.begin() + upper_offsets[i],
+              upper_partner.begin() + upper_offsets[i + 1]);
     // Carry the contact history over from the old list (both sorted by j).
-    if (!offsets_.empty()) {
-      std::int64_t o = offsets_[i];
-      const std::int64_t o_end = offsets_[i + 1];
-      for (std::int64_t k = offsets[i]; k < offsets[i + 1]; ++k) {
-        while (o < o_end && neighbour_[o] < neighbour[k]) ++o;
-        if (o < o_end && neighbour_[o] == neighbour[k]) {
+    if (!pair_offsets_.empty()) {
+      std::uint32_t o = pair_offsets_[i];
+      const std::uint32_t o_end = pair_offsets_[i + 1];
+      for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k) {
+        while (o < o_end && pair_j_[o] < pair_j[k]) ++o;
+        if (o < o_end && pair_j_[o] == pair_j[k]) {
           strain_max[k] = strain_max_[o];
-          for (int d = 0; d < 3; ++d) spring[3 * k + d] = spring_[3 * o + d];
+          spring_x[k] = spring_x_[o];
+          spring_y[k] = spring_y_[o];
+          spring_z[k] = spring_z_[o];
         }
       }
     }
   }
-  // Reverse entries: the list is symmetric (same cutoff both ways), so (j, i) exists.
-  std::vector<std::int32_t> reverse(offsets[n]);
+  // Upper entries point at the pair in the lower grain's list.
 #pragma omp parallel for schedule(static) num_threads(threads)
-  for (int i = 0; i < n; ++i)
-    for (std::int64_t k = offsets[i]; k < offsets[i + 1]; ++k) {
-      const int j = neighbour[k];
-      const auto first = neighbour.begin() + offsets[j], last = neighbour.begin() + offsets[j + 1];
-      const auto it = std::lower_bound(first, last, i);
-      MPDEM_ASSERT(it != last && *it == i, "neighbour list is not symmetric");
-      reverse[k] = static_cast<std::int32_t>(it - first);
+  for (int j = 0; j < n; ++j)
+    for (std::uint32_t u = upper_offsets[j]; u < upper_offsets[j + 1]; ++u) {
+      const std::uint32_t i = upper_partner[u];
+      const auto first = pair_j.begin() + offsets[i], last = pair_j.begin() + offsets[i + 1];
+      const auto it = std::lower_bound(first, last, static_cast<std::uint32_t>(j));
+      MPDEM_ASSERT(it != last && *it == static_cast<std::uint32_t>(j),
+                   "neighbour list is not symmetric");
+      upper_pair[u] = static_cast<std::uint32_t>(it - pair_j.begin());
     }
-  reverse_.swap(reverse);
-  own_force_N_.assign(offsets[n], 0.0);
-  // Entries whose old partner dropped out of range lose their history: they are separated
-  // by more than the skin, so neither force nor memory applies any more.
-  offsets_.swap(offsets);
-  neighbour_.swap(neighbour);
+  // Pairs whose partner dropped out of range lose their history: they are separated by more
+  // than the skin, so neither force nor memory applies any more.
+  pair_offsets_.swap(offsets);
+  pair_j_.swap(pair_j);
+  upper_offsets_.swap(upper_offsets);
+  upper_partner_.swap(upper_partner);
+  upper_pair_.swap(upper_pair);
   strain_max_.swap(strain_max);
-  spring_.swap(spring);
+  spring_x_.swap(spring_x);
+  spring_y_.swap(spring_y);
+  spring_z_.swap(spring_z);
+  slots_.assign(4 * pairs, 0.0);
+  slots_.shrink_to_fit();
+  inv_distance_.assign(pairs, 0.0);
+  inv_distance_.shrink_to_fit();
   x0_.resize(n);
   y0_.resize(n);
   z0_.resize(n);
@@ -262,56 +311,173 @@ void System::BuildNeighbours(int threads) {
     y0_[i] = static_cast<float>(y_[i]);
     z0_[i] = static_cast<float>(z_[i]);
   }
+  moved_past_skin_ = false;
 }
 
+detail::PairGrains System::PairGrainArrays() const {
+  return detail::PairGrains{x_.data(),  y_.data(),      z_.data(),        vx_.data(),
+                            vy_.data(), vz_.data(),     wx_.data(),       wy_.data(),
+                            wz_.data(), radius_.data(), inv_mass_.data(), theta_.data()};
+}
+
+// The pairs of grain block b (kBlock grains) and, in `lower`, the lower grain of each.
+std::pair<std::uint32_t, std::uint32_t> System::LowerGrainsOfBlock(
+    int b, std::vector<std::uint32_t>& lower) const {
+  const int i_begin = b * kBlock, i_end = std::min(size(), (b + 1) * kBlock);
+  const std::uint32_t begin = pair_offsets_[i_begin], end = pair_offsets_[i_end];
+  lower.resize(end - begin);
+  for (int i = i_begin; i < i_end; ++i)
+    std::fill(lower.begin() + (pair_offsets_[i] - begin),
+              lower.begin() + (pair_offsets_[i + 1] - begin), static_cast<std::uint32_t>(i));
+  return {begin, end};
+}
+
+// Pass 0 (per pair, vectorised in pair_forces.cpp): contact strain, the pair's memory of its
+// largest strain (updated here, once), the effective strain into the pair slot.
+void System::Pass0(int threads) {
+  const int n = size();
+  const detail::PairGrains grains = PairGrainArrays();
+  const double s_unload = options_.unloading_stiffness_ratio;
+  const int blocks = (n + kBlock - 1) / kBlock;
+  double max_strain = max_contact_strain_;
+#pragma omp parallel num_threads(threads) reduction(max : max_strain)
+  {
+    std::vector<std::uint32_t> lower;
+#pragma omp for schedule(static)
+    for (int b = 0; b < blocks; ++b) {
+      const auto [begin, end] = LowerGrainsOfBlock(b, lower);
+      max_strain =
+          std::max(max_strain, detail::PairStrains(grains, s_unload, lower.data(), pair_j_.data(),
+                                                   begin, end, strain_max_.data(), slots_.data()));
+    }
+  }
+  max_contact_strain_ = max_strain;
+}
+
+// Pass 1 (per grain): contact strains from the pair slots (the pairs where the grain is upper,
+// then lower, i.e. partners ascending, then walls) -> law state -> F_ji into the slots
+// ([1] from the lower grain, [2] from the upper). Grains go in chunks so that the eta^p and
+// the tau^m of a chunk are SIMD batches (law::EffectiveStrains, powers, law::ShapeSums).
 void System::Pass1(int threads) {
   const int n = size();
   const auto& lp = law_.parameters;
+  const law::Variant variant = law_.variant;
+  const VectorPow pow_batch;
+  constexpr int kChunk = 16;
+  const int chunks = (n + kChunk - 1) / kChunk;
   double max_theta = 0.0, max_strain = max_contact_strain_;
 #pragma omp parallel num_threads(threads) reduction(max : max_theta, max_strain)
   {
-    std::vector<double> strain, eta_p;
+    std::vector<double> strain(64 * kChunk), eta_p(64 * kChunk);
+    std::array<int, kChunk + 1> first{};
+    std::array<law::GrainState<double>, kChunk> state{};
+    std::array<double, kChunk> tau_pow_m{}, theta{};
 #pragma omp for schedule(static)
-    for (int i = 0; i < n; ++i) {
-      const std::int64_t begin = offsets_[i], end = offsets_[i + 1];
-      strain.resize(static_cast<std::size_t>(end - begin) + kWalls);
-      eta_p.resize(strain.size());
-      int count = 0;
-      for (std::int64_t e = begin; e < end; ++e) {
-        const int j = neighbour_[e];
-        const double dx = x_[j] - x_[i], dy = y_[j] - y_[i], dz = z_[j] - z_[i];
-        const double length = radius_[i] + radius_[j];
-        const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
-        max_strain = std::max(max_strain, eps);
-        strain[count++] = EffectiveStrain(eps, strain_max_[e], true);
+    for (int chunk = 0; chunk < chunks; ++chunk) {
+      const int i_begin = chunk * kChunk, i_end = std::min(n, i_begin + kChunk);
+      std::size_t need = 0;
+      for (int i = i_begin; i < i_end; ++i)
+        need += (upper_offsets_[i + 1] - upper_offsets_[i]) +
+                (pair_offsets_[i + 1] - pair_offsets_[i]) + kWalls;
+      if (strain.size() < need) {
+        strain.resize(need);
+        eta_p.resize(need);
       }
-      const double r = radius_[i];
-      auto wall = [&](int w, double distance_m) {
-        const double eps = (r - distance_m) / r;
-        max_strain = std::max(max_strain, eps);
-        strain[count++] = EffectiveStrain(eps, wall_strain_max_[i * kWalls + w], true);
-      };
-      if (walls_.cylinder)
-        wall(kCylinder, walls_.cylinder_radius_m - std::sqrt(x_[i] * x_[i] + y_[i] * y_[i]));
-      if (walls_.bottom) wall(kBottom, z_[i] - walls_.bottom_z_m);
-      if (walls_.ram) wall(kRam, walls_.ram_z_m - z_[i]);
-      const law::Grain grain = law::Grain::FromElastic(r, options_.youngs_modulus_Pa, options_.poisson_ratio);
-      // eta^p of each contact comes out of pass 1: one pow per contact, not two.
-      const law::GrainState<double> state = law::ComputeGrainState(lp, grain, strain.data(), count, eta_p.data());
-      for (std::int64_t e = begin; e < end; ++e)
-        own_force_N_[e] = law::ContactForceFromEtaP(lp, law_.variant, state, strain[e - begin], eta_p[e - begin]);
-      theta_[i] = state.theta;
-      tau_[i] = state.tau;
-      pressure_[i] = state.pressure;
-      sum_eta_p_[i] = state.sum_eta_p;
-      max_theta = std::max(max_theta, state.theta);
+      int count = 0;
+      for (int i = i_begin; i < i_end; ++i) {
+        const int q = i - i_begin;
+        first[q] = count;
+        for (std::uint32_t u = upper_offsets_[i]; u < upper_offsets_[i + 1]; ++u)
+          strain[count++] = slots_[4 * upper_pair_[u] + 0];
+        for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k)
+          strain[count++] = slots_[4 * k + 0];
+        const double xi = x_[i], yi = y_[i], zi = z_[i], ri = radius_[i];
+        auto wall = [&](int w, double distance_m) {
+          const double eps = (ri - distance_m) / ri;
+          max_strain = std::max(max_strain, eps);
+          float& stored = wall_strain_max_[i * kWalls + w];
+          stored = UpdatedStrainMax(eps, stored);
+          strain[count++] = EffectiveStrain(eps, stored);
+        };
+        if (walls_.cylinder)
+          wall(kCylinder, walls_.cylinder_radius_m - std::sqrt(xi * xi + yi * yi));
+        if (walls_.bottom) wall(kBottom, zi - walls_.bottom_z_m);
+        if (walls_.ram) wall(kRam, walls_.ram_z_m - zi);
+        theta[q] = law::EffectiveStrains(lp, strain.data() + first[q], count - first[q],
+                                         eta_p.data() + first[q]);
+      }
+      first[i_end - i_begin] = count;
+      // eta^p of all contacts of the chunk in one SIMD batch; pass 2 reuses them (no second pow).
+      pow_batch(eta_p.data(), count, lp.p);
+      for (int q = 0; q < i_end - i_begin; ++q) {
+        state[q] = law::ShapeSums(lp, strain.data() + first[q], first[q + 1] - first[q], theta[q],
+                                  eta_p.data() + first[q]);
+        tau_pow_m[q] = state[q].tau;
+      }
+      pow_batch(tau_pow_m.data(), i_end - i_begin, lp.m);
+      for (int i = i_begin; i < i_end; ++i) {
+        const int q = i - i_begin;
+        // = Grain::FromElastic (the same bulk modulus expression, evaluated once).
+        const law::Grain grain{radius_[i], bulk_modulus_Pa_, options_.youngs_modulus_Pa,
+                               options_.poisson_ratio};
+        law::GrainState<double>& st = state[q];
+        st.pressure = law::GrainPressure(lp, grain, st.tau, tau_pow_m[q]);
+        int c = first[q];
+        for (std::uint32_t u = upper_offsets_[i]; u < upper_offsets_[i + 1]; ++u, ++c)
+          slots_[4 * upper_pair_[u] + 2] =
+              law::ContactForceFromEtaP(lp, variant, st, strain[c], eta_p[c]);
+        for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k, ++c)
+          slots_[4 * k + 1] = law::ContactForceFromEtaP(lp, variant, st, strain[c], eta_p[c]);
+        theta_[i] = st.theta;
+        tau_[i] = st.tau;
+        pressure_[i] = st.pressure;
+        sum_eta_p_[i] = st.sum_eta_p;
+        max_theta = std::max(max_theta, st.theta);
+      }
     }
   }
   max_theta_ = max_theta;
   max_contact_strain_ = max_strain;
 }
 
+// Pass 2 (per pair, vectorised in pair_forces.cpp): each pair is evaluated once and keeps its
+// own history; the grains of a block of pairs are named by a thread-local array.
 void System::Pass2(int threads, double dt_s) {
+  const int n = size();
+  const auto& lp = law_.parameters;
+  const double nu = options_.poisson_ratio;
+  const detail::PairConstants constants{lp.beta,
+                                        lp.hertz_scale,
+                                        options_.youngs_modulus_Pa,
+                                        nu,
+                                        options_.unloading_stiffness_ratio,
+                                        2.0 * (1.0 - nu) / (2.0 - nu),  // Mindlin k_t / k_n
+                                        options_.normal_damping_ratio,
+                                        options_.drag_damping_ratio,
+                                        options_.eta_floor,
+                                        stiffness_exponent_,
+                                        options_.friction_grain,
+                                        dt_s,
+                                        options_.friction == Friction::kCoulomb};
+  const detail::PairGrains grains = PairGrainArrays();
+  const detail::PairSlots slots{slots_.data(), inv_distance_.data(), spring_x_.data(),
+                                spring_y_.data(), spring_z_.data()};
+  const int blocks = (n + kBlock - 1) / kBlock;
+#pragma omp parallel num_threads(threads)
+  {
+    std::vector<std::uint32_t> lower;
+#pragma omp for schedule(static)
+    for (int b = 0; b < blocks; ++b) {
+      const auto [begin, end] = LowerGrainsOfBlock(b, lower);
+      detail::PairForces(constants, grains, lower.data(), pair_j_.data(), begin, end, slots);
+    }
+  }
+}
+
+// Pass 3 (per grain): gathers the pair forces (partners ascending: the pairs where the grain
+// is upper, then those where it is lower), adds the walls and, when integrating, updates the
+// velocities (symplectic Euler). Wall totals are summed per block of grains, then in order.
+void System::Pass3(int threads, double dt_s, bool integrate) {
   const int n = size();
   const auto& lp = law_.parameters;
   const law::Variant variant = law_.variant;
@@ -322,111 +488,92 @@ void System::Pass2(int threads, double dt_s) {
   const double zeta_n = options_.normal_damping_ratio, zeta_t = options_.drag_damping_ratio;
   const double floor = options_.eta_floor, n_exp = stiffness_exponent_;
   const double gravity = options_.gravity_m_per_s2, mass_scaling = options_.mass_scaling;
+  const double beta = lp.beta;
+  const VectorPow pow_batch;
   const int blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::array<double, 3>> block_loads(blocks, {0.0, 0.0, 0.0});
-  auto state_of = [&](int i) {
-    return law::GrainState<double>{theta_[i], tau_[i], sum_eta_p_[i], pressure_[i]};
-  };
-  // Normal stiffness estimate (N/m) of a contact: n F/(L eta) for the multipoint part, 3/2
-  // F_H/(L eps) for Hertz, eta floored; S times stiffer on the unloading branch.
-  auto stiffness = [&](double f_multi, double eta, double f_hertz, double eps_eff, double length,
-                       bool unloading) {
-    double k = n_exp * f_multi / (length * std::max(eta, floor)) +
-               1.5 * f_hertz / (length * std::max(eps_eff, floor));
-    return unloading ? s_unload * k : k;
-  };
   double max_k_over_m = 0.0;
+  const double *x = x_.data(), *y = y_.data(), *z = z_.data(), *slots = slots_.data();
+  const double* inv_distance = inv_distance_.data();
+  const std::uint32_t *upper_offsets = upper_offsets_.data(), *upper_pair = upper_pair_.data();
+  const std::uint32_t *upper_partner = upper_partner_.data(), *pair_offsets = pair_offsets_.data();
+  const std::uint32_t* pair_j = pair_j_.data();
 #pragma omp parallel for schedule(static) num_threads(threads) reduction(max : max_k_over_m)
   for (int b = 0; b < blocks; ++b) {
     std::array<double, 3> loads{0.0, 0.0, 0.0};
     const int i_end = std::min(n, (b + 1) * kBlock);
-    for (int i = b * kBlock; i < i_end; ++i) {
-      Vec3 force{0.0, 0.0, -gravity / (inv_mass_[i] * mass_scaling)};
+    for (int c = b * kBlock; c < i_end; ++c) {
+      Vec3 force{0.0, 0.0, -gravity / (inv_mass_[c] * mass_scaling)};
       Vec3 torque{0.0, 0.0, 0.0};
       double k_sum = 0.0;
-      const Vec3 xi{x_[i], y_[i], z_[i]}, vi{vx_[i], vy_[i], vz_[i]}, wi{wx_[i], wy_[i], wz_[i]};
-      const double ri = radius_[i];
-      const law::Grain grain_i = law::Grain::FromElastic(ri, e_modulus, nu);
-      const law::GrainState<double> state_i = state_of(i);
-      for (std::int64_t e = offsets_[i]; e < offsets_[i + 1]; ++e) {
-        const int j = neighbour_[e];
-        const bool i_first = i < j;
-        const int a = i_first ? i : j, c = i_first ? j : i;  // canonical pair (a < c)
-        const Vec3 xa{x_[a], y_[a], z_[a]}, xc{x_[c], y_[c], z_[c]};
-        const Vec3 d = xc - xa;
-        const double dist = std::sqrt(Dot(d, d));
-        const double ra = radius_[a], rc = radius_[c], length = ra + rc;
-        const double eps = (length - dist) / length;
-        const double eps_eff = EffectiveStrain(eps, strain_max_[e], false);
-        const law::GrainState<double> sa = i_first ? state_i : state_of(a);
-        const law::GrainState<double> sc = i_first ? state_of(c) : state_i;
-        float* spring = &spring_[3 * e];
-        // Neither grain sees this contact (eta <= 0 on both sides, no overlap): no force.
-        if (eps_eff <= 0.0 && eps_eff + lp.beta * std::max(sa.theta, sc.theta) <= 0.0) {
-          spring[0] = spring[1] = spring[2] = 0.0f;
-          continue;
-        }
-        // F_ji of pass 1 from both sides (the same eps_eff: strain and memory are symmetric).
-        const double f_mine = own_force_N_[e], f_theirs = own_force_N_[offsets_[j] + reverse_[e]];
-        const double f_ac = i_first ? f_mine : f_theirs, f_ca = i_first ? f_theirs : f_mine;
-        const double f_multi = 0.5 * (f_ac + f_ca);
-        double f_hertz = law::HertzForce(lp.hertz_scale, grain_i, eps_eff);
-        if (radius_[j] != ri) {
-          const double f_hertz_j = law::HertzForce(lp.hertz_scale, law::Grain::FromElastic(radius_[j], e_modulus, nu), eps_eff);
-          f_hertz = i_first ? 0.5 * (f_hertz + f_hertz_j) : 0.5 * (f_hertz_j + f_hertz);
-        }
-        const double f_elastic = f_multi + f_hertz;
-        if (!(f_elastic > 0.0) || !(dist > 0.0)) {
-          spring[0] = spring[1] = spring[2] = 0.0f;
-          continue;
-        }
-        const Vec3 nrm = (1.0 / dist) * d;  // from a to c
-        const double eta = 0.5 * (law::Eta(eps_eff, lp.beta, sa.theta) + law::Eta(eps_eff, lp.beta, sc.theta));
-        const double k_n = stiffness(f_multi, eta, f_hertz, eps_eff, length, eps_eff < eps);
-        const double m_eff = 1.0 / (inv_mass_[a] + inv_mass_[c]);
-        // Velocity of c relative to a at the contact point.
-        const Vec3 va{vx_[a], vy_[a], vz_[a]}, vc{vx_[c], vy_[c], vz_[c]};
-        const Vec3 wa{wx_[a], wy_[a], wz_[a]}, wc{wx_[c], wy_[c], wz_[c]};
-        const Vec3 v_rel = (vc - Cross(wc, rc * nrm)) - (va + Cross(wa, ra * nrm));
-        const double v_n = Dot(v_rel, nrm);
-        const double f_normal = std::max(0.0, f_elastic - 2.0 * zeta_n * std::sqrt(m_eff * k_n) * v_n);
-        const Vec3 v_t = v_rel - v_n * nrm;
-        Vec3 f_t{0.0, 0.0, 0.0};
-        double k_t = 0.0;
-        if (coulomb) {
-          k_t = tangential_ratio * k_n;
-          f_t = CoulombSpring(spring, nrm, v_t, dt_s, k_t, options_.friction_grain, f_elastic);
-        } else {
-          f_t = (2.0 * zeta_t * std::sqrt(m_eff * k_n)) * v_t;
-        }
-        const Vec3 f_a = f_t - f_normal * nrm;  // force on a
-        if (i_first) {
-          force = force + f_a;
-          torque = torque + Cross(ra * nrm, f_t);
-        } else {
-          force = force - f_a;
-          torque = torque + Cross(rc * nrm, f_t);
-        }
-        k_sum += k_n + k_t;
+      const Vec3 xc{x_[c], y_[c], z_[c]}, vc{vx_[c], vy_[c], vz_[c]}, wc{wx_[c], wy_[c], wz_[c]};
+      const double rc = radius_[c];
+      // Pair (a, c), a < c: c gets -f_a and the torque r_c n x f_a = (r_c / |d|) d x f_a,
+      // d = x_c - x_a (the pair's own vector, as pass 2 formed it).
+      double fx = force.x, fy = force.y, fz = force.z, gx = 0.0, gy = 0.0, gz = 0.0;
+      for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
+        const double* slot = slots + 4 * upper_pair[u];
+        if (!(slot[3] > 0.0)) continue;  // no force in this pair
+        const std::uint32_t a = upper_partner[u];
+        const double dx = xc.x - x[a], dy = xc.y - y[a], dz = xc.z - z[a];
+        const double s = inv_distance[upper_pair[u]];
+        fx -= slot[0];
+        fy -= slot[1];
+        fz -= slot[2];
+        gx += s * (dy * slot[2] - dz * slot[1]);
+        gy += s * (dz * slot[0] - dx * slot[2]);
+        gz += s * (dx * slot[1] - dy * slot[0]);
+        k_sum += slot[3];
       }
+      // Pair (c, j), c < j: c gets f_a and the torque r_c n x f_a, d = x_j - x_c.
+      for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
+        const double* slot = slots + 4 * k;
+        if (!(slot[3] > 0.0)) continue;
+        const std::uint32_t j = pair_j[k];
+        const double dx = x[j] - xc.x, dy = y[j] - xc.y, dz = z[j] - xc.z;
+        const double s = inv_distance[k];
+        fx += slot[0];
+        fy += slot[1];
+        fz += slot[2];
+        gx += s * (dy * slot[2] - dz * slot[1]);
+        gy += s * (dz * slot[0] - dx * slot[2]);
+        gz += s * (dx * slot[1] - dy * slot[0]);
+        k_sum += slot[3];
+      }
+      force = Vec3{fx, fy, fz};
+      torque = rc * Vec3{gx, gy, gz};
       // Walls: a mirror grain pushing with F_ai + Hertz (DESIGN section 4).
+      const double theta_c = theta_[c], inv_mass_c = inv_mass_[c];
+      const law::Grain grain_c{rc, bulk_modulus_Pa_, e_modulus, nu};  // = Grain::FromElastic
+      const law::GrainState<double> state_c{theta_c, tau_[c], sum_eta_p_[c], pressure_[c]};
       auto wall = [&](int w, double distance_m, Vec3 nrm, Vec3 v_wall) {
-        const double eps = (ri - distance_m) / ri;
-        const double eps_eff = EffectiveStrain(eps, wall_strain_max_[i * kWalls + w], false);
-        const double f_multi = law::ContactForce(lp, variant, state_i, eps_eff);
-        const double f_hertz = law::HertzForce(lp.hertz_scale, grain_i, eps_eff);
+        const double eps = (rc - distance_m) / rc;
+        const double eps_eff = EffectiveStrain(eps, wall_strain_max_[c * kWalls + w]);
+        float* spring = &wall_spring_[3 * (c * kWalls + w)];
+        const double eta = law::Eta(eps_eff, beta, theta_c);
+        // eta <= 0 and eps <= 0: neither the law nor Hertz gives a force (skip the pow).
+        if (!(eta > 0.0) && !(eps_eff > 0.0)) {
+          spring[0] = spring[1] = spring[2] = 0.0f;
+          return;
+        }
+        // eta^p as pass 1 evaluated it (VectorPow gives the same value alone or in a batch).
+        double eta_p = eta;
+        pow_batch(&eta_p, 1, lp.p);
+        const double f_multi = law::ContactForceFromEtaP(lp, variant, state_c, eps_eff, eta_p);
+        const double f_hertz = law::HertzForce(lp.hertz_scale, grain_c, eps_eff);
         const double f_elastic = f_multi + f_hertz;
-        float* spring = &wall_spring_[3 * (i * kWalls + w)];
         if (!(f_elastic > 0.0)) {
           spring[0] = spring[1] = spring[2] = 0.0f;
           return;
         }
-        const double eta = law::Eta(eps_eff, lp.beta, state_i.theta);
-        const double k_n = stiffness(f_multi, eta, f_hertz, eps_eff, ri, eps_eff < eps);
-        const double m_i = 1.0 / inv_mass_[i];
-        const Vec3 v_rel = v_wall - (vi + Cross(wi, ri * nrm));
+        // n F/(L eta') + 1.5 F_H/(L eps') (floored), S times stiffer on the unloading branch.
+        const double eta_f = std::max(eta, floor), eps_f = std::max(eps_eff, floor);
+        double k_n = (n_exp * f_multi * eps_f + 1.5 * f_hertz * eta_f) / (rc * eta_f * eps_f);
+        if (eps_eff < eps) k_n *= s_unload;
+        const double root_mk = std::sqrt(k_n / inv_mass_c);
+        const Vec3 v_rel = v_wall - (vc + Cross(wc, rc * nrm));
         const double v_n = Dot(v_rel, nrm);
-        const double f_normal = std::max(0.0, f_elastic - 2.0 * zeta_n * std::sqrt(m_i * k_n) * v_n);
+        const double f_normal = std::max(0.0, f_elastic - 2.0 * zeta_n * root_mk * v_n);
         const Vec3 v_t = v_rel - v_n * nrm;
         Vec3 f_t{0.0, 0.0, 0.0};
         double k_t = 0.0;
@@ -434,31 +581,45 @@ void System::Pass2(int threads, double dt_s) {
           k_t = tangential_ratio * k_n;
           f_t = CoulombSpring(spring, nrm, v_t, dt_s, k_t, options_.friction_wall, f_elastic);
         } else {
-          f_t = (2.0 * zeta_t * std::sqrt(m_i * k_n)) * v_t;
+          f_t = (2.0 * zeta_t * root_mk) * v_t;
         }
         force = force + (f_t - f_normal * nrm);
-        torque = torque + Cross(ri * nrm, f_t);
+        torque = torque + Cross(rc * nrm, f_t);
         k_sum += k_n + k_t;
         loads[w] += f_normal;
       };
+      // A wall out of reach (eps <= 0 and eps + beta theta <= 0, so eps_eff <= eps gives no
+      // force either) only clears its spring: most grains touch no wall.
+      auto out_of_reach = [&](int w, double distance_m) {
+        const double eps = (rc - distance_m) / rc;
+        if (eps > 0.0 || eps + beta * theta_c > 0.0) return false;
+        float* spring = &wall_spring_[3 * (c * kWalls + w)];
+        spring[0] = spring[1] = spring[2] = 0.0f;
+        return true;
+      };
       if (walls_.cylinder) {
-        const double rho = std::sqrt(xi.x * xi.x + xi.y * xi.y);
-        if (rho > 0.0)
-          wall(kCylinder, walls_.cylinder_radius_m - rho, Vec3{xi.x / rho, xi.y / rho, 0.0},
+        const double rho = std::sqrt(xc.x * xc.x + xc.y * xc.y);
+        if (rho > 0.0 && !out_of_reach(kCylinder, walls_.cylinder_radius_m - rho))
+          wall(kCylinder, walls_.cylinder_radius_m - rho, Vec3{xc.x / rho, xc.y / rho, 0.0},
                Vec3{0.0, 0.0, 0.0});
       }
-      if (walls_.bottom)
-        wall(kBottom, xi.z - walls_.bottom_z_m, Vec3{0.0, 0.0, -1.0}, Vec3{0.0, 0.0, 0.0});
-      if (walls_.ram)
-        wall(kRam, walls_.ram_z_m - xi.z, Vec3{0.0, 0.0, 1.0},
+      if (walls_.bottom && !out_of_reach(kBottom, xc.z - walls_.bottom_z_m))
+        wall(kBottom, xc.z - walls_.bottom_z_m, Vec3{0.0, 0.0, -1.0}, Vec3{0.0, 0.0, 0.0});
+      if (walls_.ram && !out_of_reach(kRam, walls_.ram_z_m - xc.z))
+        wall(kRam, walls_.ram_z_m - xc.z, Vec3{0.0, 0.0, 1.0},
              Vec3{0.0, 0.0, walls_.ram_velocity_m_per_s});
-      fx_[i] = force.x;
-      fy_[i] = force.y;
-      fz_[i] = force.z;
-      tx_[i] = torque.x;
-      ty_[i] = torque.y;
-      tz_[i] = torque.z;
-      max_k_over_m = std::max(max_k_over_m, k_sum * inv_mass_[i]);
+      fx_[c] = force.x;
+      fy_[c] = force.y;
+      fz_[c] = force.z;
+      max_k_over_m = std::max(max_k_over_m, k_sum * inv_mass_c);
+      if (integrate) {
+        vx_[c] += dt_s * inv_mass_c * force.x;
+        vy_[c] += dt_s * inv_mass_c * force.y;
+        vz_[c] += dt_s * inv_mass_c * force.z;
+        wx_[c] += dt_s * inv_inertia_[c] * torque.x;
+        wy_[c] += dt_s * inv_inertia_[c] * torque.y;
+        wz_[c] += dt_s * inv_inertia_[c] * torque.z;
+      }
     }
     block_loads[b] = loads;
   }
@@ -472,10 +633,29 @@ void System::Pass2(int threads, double dt_s) {
   max_stiffness_ratio_ = max_k_over_m;
 }
 
+// Positions after the velocities (pass 3 reads neighbours' positions, so not in the same pass);
+// also tells whether any grain moved more than half the skin since the last build.
+void System::MovePositions(int threads, double dt_s) {
+  const int n = size();
+  const double limit2 = 0.25 * skin_m_ * skin_m_;
+  int moved = 0;
+#pragma omp parallel for schedule(static) num_threads(threads) reduction(max : moved)
+  for (int i = 0; i < n; ++i) {
+    x_[i] += dt_s * vx_[i];
+    y_[i] += dt_s * vy_[i];
+    z_[i] += dt_s * vz_[i];
+    const double dx = x_[i] - x0_[i], dy = y_[i] - y0_[i], dz = z_[i] - z0_[i];
+    if (dx * dx + dy * dy + dz * dz > limit2) moved = 1;
+  }
+  moved_past_skin_ = moved_past_skin_ || moved != 0;
+}
+
 void System::ComputeForces(int threads) {
   if (NeedsRebuild()) BuildNeighbours(threads);
+  Pass0(threads);
   Pass1(threads);
   Pass2(threads, 0.0);
+  Pass3(threads, 0.0, false);
   const double dt = max_stiffness_ratio_ > 0
                         ? options_.time_step_safety / std::sqrt(max_stiffness_ratio_)
                         : dt_max_s_;
@@ -485,27 +665,18 @@ void System::ComputeForces(int threads) {
 void System::Step(int threads) {
   if (NeedsRebuild()) BuildNeighbours(threads);
   const double dt = dt_s_;
+  Pass0(threads);
   Pass1(threads);
   Pass2(threads, dt);
-  const int n = size();
-#pragma omp parallel for schedule(static) num_threads(threads)
-  for (int i = 0; i < n; ++i) {
-    vx_[i] += dt * inv_mass_[i] * fx_[i];
-    vy_[i] += dt * inv_mass_[i] * fy_[i];
-    vz_[i] += dt * inv_mass_[i] * fz_[i];
-    wx_[i] += dt * inv_inertia_[i] * tx_[i];
-    wy_[i] += dt * inv_inertia_[i] * ty_[i];
-    wz_[i] += dt * inv_inertia_[i] * tz_[i];
-    x_[i] += dt * vx_[i];
-    y_[i] += dt * vy_[i];
-    z_[i] += dt * vz_[i];
-  }
+  Pass3(threads, dt, true);
+  MovePositions(threads, dt);
   walls_.ram_z_m += dt * walls_.ram_velocity_m_per_s;
   time_s_ += dt;
   ++steps_;
   // Next step from the stiffness just seen: dt = C / sqrt(max K/m), growing by <= 5%.
-  double next = max_stiffness_ratio_ > 0 ? options_.time_step_safety / std::sqrt(max_stiffness_ratio_)
-                                         : dt_max_s_;
+  double next = max_stiffness_ratio_ > 0
+                    ? options_.time_step_safety / std::sqrt(max_stiffness_ratio_)
+                    : dt_max_s_;
   next = std::min({next, 1.05 * dt, dt_max_s_});
   dt_s_ = next;
 }
@@ -516,31 +687,34 @@ Measures System::Measure() const {
   std::int64_t contact_ends = 0;
   double overlap_sum = 0.0;
   for (int i = 0; i < n; ++i) {
-    m.kinetic_energy_J += 0.5 / inv_mass_[i] * (vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i]) +
-                          0.5 / inv_inertia_[i] * (wx_[i] * wx_[i] + wy_[i] * wy_[i] + wz_[i] * wz_[i]);
-    m.max_speed_m_per_s =
-        std::max(m.max_speed_m_per_s, std::sqrt(vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i]));
-    for (std::int64_t e = offsets_[i]; e < offsets_[i + 1]; ++e) {
-      const int j = neighbour_[e];
+    m.kinetic_energy_J +=
+        0.5 / inv_mass_[i] * (vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i]) +
+        0.5 / inv_inertia_[i] * (wx_[i] * wx_[i] + wy_[i] * wy_[i] + wz_[i] * wz_[i]);
+    m.max_speed_m_per_s = std::max(m.max_speed_m_per_s,
+                                   std::sqrt(vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i]));
+    for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k) {
+      const std::uint32_t j = pair_j_[k];
       const double dx = x_[j] - x_[i], dy = y_[j] - y_[i], dz = z_[j] - z_[i];
       const double length = radius_[i] + radius_[j];
       const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
       if (eps > 0.0) {
-        ++contact_ends;
+        contact_ends += 2;
         overlap_sum += eps;
         m.max_overlap = std::max(m.max_overlap, eps);
       }
     }
     const double r = radius_[i];
     if (walls_.cylinder)
-      m.max_overlap = std::max(m.max_overlap,
-                               (r - (walls_.cylinder_radius_m - std::sqrt(x_[i] * x_[i] + y_[i] * y_[i]))) / r);
-    if (walls_.bottom) m.max_overlap = std::max(m.max_overlap, (r - (z_[i] - walls_.bottom_z_m)) / r);
+      m.max_overlap =
+          std::max(m.max_overlap,
+                   (r - (walls_.cylinder_radius_m - std::sqrt(x_[i] * x_[i] + y_[i] * y_[i]))) / r);
+    if (walls_.bottom)
+      m.max_overlap = std::max(m.max_overlap, (r - (z_[i] - walls_.bottom_z_m)) / r);
     if (walls_.ram) m.max_overlap = std::max(m.max_overlap, (r - (walls_.ram_z_m - z_[i])) / r);
   }
   m.contacts = contact_ends / 2;
   m.coordination = n > 0 ? static_cast<double>(contact_ends) / n : 0.0;
-  m.mean_overlap = contact_ends > 0 ? overlap_sum / static_cast<double>(contact_ends) : 0.0;
+  m.mean_overlap = m.contacts > 0 ? overlap_sum / static_cast<double>(m.contacts) : 0.0;
   return m;
 }
 
@@ -559,21 +733,23 @@ std::vector<std::pair<int, int>> System::BruteForcePairs(double cutoff_margin_m)
 std::vector<std::pair<int, int>> System::ListedPairs() const {
   std::vector<std::pair<int, int>> pairs;
   for (int i = 0; i < size(); ++i)
-    for (std::int64_t e = offsets_[i]; e < offsets_[i + 1]; ++e)
-      if (neighbour_[e] > i) pairs.emplace_back(i, neighbour_[e]);
+    for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k)
+      pairs.emplace_back(i, static_cast<int>(pair_j_[k]));
   return pairs;
 }
 
 std::size_t System::MemoryBytes() const {
   std::size_t bytes = 0;
-  for (const auto* v : {&x_, &y_, &z_, &vx_, &vy_, &vz_, &wx_, &wy_, &wz_, &fx_, &fy_, &fz_, &tx_,
-                        &ty_, &tz_, &radius_, &inv_mass_, &inv_inertia_, &theta_, &tau_, &pressure_,
-                        &sum_eta_p_})
+  for (const auto* v :
+       {&x_,           &y_,     &z_,   &vx_,       &vy_,        &vz_,     &wx_,
+        &wy_,          &wz_,    &fx_,  &fy_,       &fz_,        &radius_, &inv_mass_,
+        &inv_inertia_, &theta_, &tau_, &pressure_, &sum_eta_p_, &slots_,  &inv_distance_})
     bytes += v->capacity() * sizeof(double);
-  for (const auto* v : {&x0_, &y0_, &z0_, &wall_strain_max_, &wall_spring_, &strain_max_, &spring_})
+  for (const auto* v : {&x0_, &y0_, &z0_, &wall_strain_max_, &wall_spring_, &strain_max_,
+                        &spring_x_, &spring_y_, &spring_z_})
     bytes += v->capacity() * sizeof(float);
-  bytes += offsets_.capacity() * sizeof(std::int64_t) + neighbour_.capacity() * sizeof(std::int32_t) +
-           reverse_.capacity() * sizeof(std::int32_t) + own_force_N_.capacity() * sizeof(double);
+  for (const auto* v : {&pair_offsets_, &pair_j_, &upper_offsets_, &upper_pair_, &upper_partner_})
+    bytes += v->capacity() * sizeof(std::uint32_t);
   return bytes;
 }
 

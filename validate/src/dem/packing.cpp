@@ -4,6 +4,7 @@
 // serial and in index order, so the packing depends on the seed only).
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <sstream>
 
 #include "mpdem/engine/error.h"
@@ -31,7 +32,8 @@ Packing RandomLoosePacking(int grains, double radius_m, double polydispersity, d
   }
   if (!(die_radius_m > 2.0 * r_max)) {
     std::ostringstream s;
-    s << "die_radius_m: " << die_radius_m << " must exceed one grain diameter (" << 2 * r_max << ")";
+    s << "die_radius_m: " << die_radius_m << " must exceed one grain diameter (" << 2 * r_max
+      << ")";
     throw UserError(s.str());
   }
   const double height = volume / (fill_fraction * kPi * die_radius_m * die_radius_m);
@@ -61,7 +63,8 @@ Packing RandomLoosePacking(int grains, double radius_m, double polydispersity, d
   const int nxy = std::max(1, static_cast<int>(2.0 * die_radius_m / cell));
   const int nz = std::max(1, static_cast<int>(height / cell));
   const double sxy = 2.0 * die_radius_m / nxy, sz = height / nz;
-  std::vector<int> start(static_cast<std::size_t>(nxy) * nxy * nz + 1), order(grains), cell_of(grains);
+  std::vector<int> start(static_cast<std::size_t>(nxy) * nxy * nz + 1), order(grains),
+      cell_of(grains);
   std::vector<double> dx(grains), dy(grains), dz(grains);
   double max_overlap = 0.0;
   for (int iteration = 0; iteration < 5000; ++iteration) {
@@ -123,6 +126,27 @@ Packing RandomLoosePacking(int grains, double radius_m, double polydispersity, d
     if (max_overlap < 1e-4) break;
   }
   packing.max_overlap_strain = max_overlap;
+  // Grains in cell order (z layers, then y rows, then x): neighbours in space are near in
+  // memory, which the DEM kernel's gathers need (random order made them cache misses).
+  std::vector<std::int64_t> key(grains);
+  for (int i = 0; i < grains; ++i) {
+    const int cx = std::clamp(static_cast<int>((x[i] + die_radius_m) / sxy), 0, nxy - 1);
+    const int cy = std::clamp(static_cast<int>((y[i] + die_radius_m) / sxy), 0, nxy - 1);
+    const int cz = std::clamp(static_cast<int>(z[i] / sz), 0, nz - 1);
+    key[i] = (static_cast<std::int64_t>(cz) * nxy + cy) * nxy + cx;
+  }
+  std::vector<int> sorted(grains);
+  for (int i = 0; i < grains; ++i) sorted[i] = i;
+  std::stable_sort(sorted.begin(), sorted.end(), [&](int a, int b) { return key[a] < key[b]; });
+  auto permute = [&](std::vector<double>& v) {
+    std::vector<double> out(v.size());
+    for (int i = 0; i < grains; ++i) out[i] = v[sorted[i]];
+    v.swap(out);
+  };
+  permute(x);
+  permute(y);
+  permute(z);
+  permute(packing.radius_m);
   return packing;
 }
 

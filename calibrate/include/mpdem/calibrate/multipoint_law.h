@@ -21,6 +21,7 @@
 #include <cmath>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace mpdem::law {
 
@@ -87,36 +88,97 @@ inline T Eta(const T& strain, const T& beta, const T& theta) {
   return eta > T(0) ? eta : T(0);
 }
 
-// Pass 1: theta, tau, sum eta^p and the pressure factor from the contact strains of a grain.
+// Elementary-function backend of ComputeGrainState: x[k] <- x[k]^p wherever x[k] > 0 (zeros stay
+// zero). This default is std::pow per element (the fit, Jets); a DEM may pass a batched (SIMD)
+// evaluator of the same function, correct to rounding, so that the law itself stays one code.
+struct ScalarPow {
+  template <typename T>
+  void operator()(T* x, int n, const T& p) const {
+    using std::pow;
+    for (int k = 0; k < n; ++k)
+      if (x[k] > T(0)) x[k] = pow(x[k], p);
+  }
+};
+
+// The three steps of ComputeGrainShape, for a DEM that evaluates the powers of many grains in
+// one batch: EffectiveStrains (theta and eta of every contact), the powers eta^p (in place),
+// then ShapeSums (tau and sum eta^p; pressure left 0).
+template <typename T, typename S>
+inline T EffectiveStrains(const Parameters<T>& law, const S* strain, int n, T* eta_out) {
+  T theta = T(0);
+  for (int j = 0; j < n; ++j)
+    if (strain[j] > S(0)) theta += T(strain[j]);
+  for (int j = 0; j < n; ++j) eta_out[j] = Eta(T(strain[j]), law.beta, theta);
+  return theta;
+}
+
+template <typename T, typename S>
+inline GrainState<T> ShapeSums(const Parameters<T>& law, const S* strain, int n, const T& theta,
+                               const T* eta_p) {
+  GrainState<T> state{theta, T(0), T(0), T(0)};
+  // tau = sum eta^(p+1) as eta^p * eta: one power per contact.
+  for (int j = 0; j < n; ++j) {
+    const T eta = Eta(T(strain[j]), law.beta, theta);
+    if (eta > T(0)) {
+      state.sum_eta_p += eta_p[j];
+      state.tau += eta_p[j] * eta;
+    }
+  }
+  return state;
+}
+
+// Pass 1 without the pressure factor: theta, tau and sum eta^p of a grain (pressure left 0),
+// so that a DEM can evaluate tau^m of many grains in one batch (GrainPressure finishes it).
 // S is the strain type (double data with Jet parameters is allowed: S converts to T).
 // eta_p_out (optional, n entries) receives eta^p of every contact (0 where eta <= 0), so that
 // a DEM can reuse them in pass 2 (ContactForceFromEtaP) instead of calling pow again.
-template <typename T, typename S>
-inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& grain,
-                                       const S* strain, int n, T* eta_p_out) {
-  using std::pow;
-  GrainState<T> state{T(0), T(0), T(0), T(0)};
-  for (int j = 0; j < n; ++j)
-    if (strain[j] > S(0)) state.theta += T(strain[j]);
-  for (int j = 0; j < n; ++j) {
-    const T eta = Eta(T(strain[j]), law.beta, state.theta);
-    T eta_p = T(0);
-    if (eta > T(0)) {
-      eta_p = pow(eta, law.p);
-      state.sum_eta_p += eta_p;
-      state.tau += eta_p * eta;
-    }
-    if (eta_p_out) eta_p_out[j] = eta_p;
+// pow_batch evaluates all eta^p of the grain in one call (ScalarPow: std::pow each).
+template <typename T, typename S, typename PowBatch>
+inline GrainState<T> ComputeGrainShape(const Parameters<T>& law, const S* strain, int n, T* eta_p_out,
+                                       const PowBatch& pow_batch) {
+  constexpr int kLocal = 32;
+  T local[kLocal];
+  std::vector<T> heap;
+  T* eta_p = eta_p_out;
+  if (!eta_p) {
+    if (n > kLocal) heap.resize(static_cast<std::size_t>(n));
+    eta_p = n > kLocal ? heap.data() : local;
   }
+  const T theta = EffectiveStrains(law, strain, n, eta_p);
+  pow_batch(eta_p, n, law.p);
+  return ShapeSums(law, strain, n, theta, eta_p);
+}
+
+// The pressure factor A k R^2 tau^m (N) from tau and tau^m; 0 without compression.
+template <typename T>
+inline T GrainPressure(const Parameters<T>& law, const Grain& grain, const T& tau, const T& tau_pow_m) {
   const T kR2 = T(grain.bulk_modulus_Pa * grain.radius_m * grain.radius_m);
-  state.pressure = state.tau > T(0) ? law.A * kR2 * pow(state.tau, law.m) : T(0);
+  return tau > T(0) ? law.A * kR2 * tau_pow_m : T(0);
+}
+
+// Pass 1: theta, tau, sum eta^p and the pressure factor from the contact strains of a grain
+// (ComputeGrainShape, then tau^m through the same pow_batch, then GrainPressure).
+template <typename T, typename S, typename PowBatch>
+inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& grain,
+                                       const S* strain, int n, T* eta_p_out,
+                                       const PowBatch& pow_batch) {
+  GrainState<T> state = ComputeGrainShape(law, strain, n, eta_p_out, pow_batch);
+  T tau_pow_m = state.tau;
+  pow_batch(&tau_pow_m, 1, law.m);
+  state.pressure = GrainPressure(law, grain, state.tau, tau_pow_m);
   return state;
 }
 
 template <typename T, typename S>
 inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& grain,
+                                       const S* strain, int n, T* eta_p_out) {
+  return ComputeGrainState<T, S>(law, grain, strain, n, eta_p_out, ScalarPow{});
+}
+
+template <typename T, typename S>
+inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& grain,
                                        const S* strain, int n) {
-  return ComputeGrainState<T, S>(law, grain, strain, n, nullptr);
+  return ComputeGrainState<T, S>(law, grain, strain, n, nullptr, ScalarPow{});
 }
 
 // Pass 2: the multipoint force on one contact of the grain (N, positive in compression),

@@ -1,17 +1,24 @@
 // DEM kernel for bulk die compaction with the multipoint contact law (DESIGN.md section 6).
 //
 // Grains are spheres stored as a structure of arrays. Neighbours come from linked cells with
-// a Verlet skin (rebuilt when a grain has moved more than half the skin). Every step is a
-// gather in three passes, so results are bitwise identical for any thread count:
-//   pass 1 (per grain): contact strains -> law::ComputeGrainState (theta, tau, pressure), then
-//           F_ji = law::ContactForce for each of its contacts (kept per list entry);
-//   pass 2 (per grain): for every contact, F_n = 1/2 (F_ji + F_ij) + Hertz (grain-grain) or
-//           F_ai + Hertz (wall), normal damping, friction; each grain sums its own force and
-//           torque (pair quantities are evaluated in canonical order, lower index first, so
-//           both grains of a pair see the same numbers with opposite signs);
-//   pass 3 (per grain): symplectic Euler update of velocity, spin and position.
+// a Verlet skin (rebuilt when a grain has moved more than half the skin) in a half list: each
+// pair (i < j) is stored once, with its contact history (largest strain, tangential spring),
+// and every grain also lists the pairs where it is the upper index. A step is five passes,
+// each writing only what it owns, so results are bitwise identical for any thread count:
+//   pass 0 (per pair, SIMD): contact strain, memory of the largest strain, eps_eff;
+//   pass 1 (per grain): its contact strains (partners ascending, then walls) -> the law
+//           (law::EffectiveStrains, eta^p of a chunk of grains in one SIMD pow, law::ShapeSums,
+//           tau^m batched, law::GrainPressure) -> F_ji of each contact into the pair's slot;
+//   pass 2 (per pair, SIMD, validate/src/dem/pair_forces.cpp): F_n = 1/2 (F_ji + F_ij) + Hertz,
+//           normal damping, friction with the pair's spring: force on the lower grain;
+//   pass 3 (per grain): gathers its pairs' forces and torques (upper pairs, then lower, in
+//           index order), adds walls (F_ai + Hertz, damping, friction), updates velocities;
+//   pass 4 (per grain): positions, and whether any grain has moved more than half the skin.
 // Wall totals are summed in fixed blocks of grains, then the blocks in order.
-//
+// The SIMD passes are compiled for AVX-512, AVX2 and baseline x86-64 without FMA contraction,
+// so every variant gives the same bits; eta^p and tau^m come from glibc's libmvec pow (within
+// 1 ulp of std::pow; VectorPow in vector_pow.h), so the law equals the fit's to rounding.
+
 // Contact strain: eps = (R_i + R_j - r) / (R_i + R_j) for grains (= u/R of the law for equal
 // radii), eps = (R_i - d) / R_i for a wall at distance d from the centre.
 //
@@ -37,11 +44,16 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "mpdem/calibrate/multipoint_law.h"
 
 namespace mpdem::validate::dem {
+
+namespace detail {
+struct PairGrains;  // validate/src/dem/pair_forces.h
+}
 
 enum class Friction { kCoulomb, kDrag };
 std::string ToString(Friction friction);
@@ -58,11 +70,11 @@ struct Options {
   double density_kg_per_m3 = 1560.0;
   double normal_damping_ratio = 0.3;  // zeta: c_n = 2 zeta sqrt(m_eff k_n)
   Friction friction = Friction::kCoulomb;
-  double friction_grain = 0.7;  // grain-grain Coulomb coefficient
-  double friction_wall = 0.1;   // grain-wall Coulomb coefficient
-  double drag_damping_ratio = 0.3;  // `drag`: c_t = 2 zeta_t sqrt(m_eff k_n)
-  double gravity_m_per_s2 = 0.0;     // along -z
-  double mass_scaling = 1.0;         // inertia multiplied by this (quasi-static runs)
+  double friction_grain = 0.7;              // grain-grain Coulomb coefficient
+  double friction_wall = 0.1;               // grain-wall Coulomb coefficient
+  double drag_damping_ratio = 0.3;          // `drag`: c_t = 2 zeta_t sqrt(m_eff k_n)
+  double gravity_m_per_s2 = 0.0;            // along -z
+  double mass_scaling = 1.0;                // inertia multiplied by this (quasi-static runs)
   double unloading_stiffness_ratio = 10.0;  // S of the contact memory
   double time_step_safety = 0.5;            // C in dt = C sqrt(m/K) (Gershgorin bound: < 1.4)
   double eta_floor = 1e-3;                  // floor of eta in the stiffness estimate
@@ -88,17 +100,17 @@ enum WallIndex { kCylinder = 0, kBottom = 1, kRam = 2, kWalls = 3 };
 
 // Per-step totals over grains (fixed-order sums).
 struct WallLoads {
-  double ram_force_N = 0.0;       // normal force on the ram, positive in compression
-  double bottom_force_N = 0.0;    // normal force on the bottom punch
+  double ram_force_N = 0.0;              // normal force on the ram, positive in compression
+  double bottom_force_N = 0.0;           // normal force on the bottom punch
   double cylinder_radial_force_N = 0.0;  // sum of radial normal forces on the die wall
 };
 
 struct Measures {
   double kinetic_energy_J = 0.0;
-  double coordination = 0.0;      // contacts (eps_eff > 0 or force > 0) per grain, walls excluded
-  double mean_overlap = 0.0;      // mean contact strain over grain-grain contacts
-  double max_overlap = 0.0;       // largest contact strain (grain or wall)
-  std::int64_t contacts = 0;      // grain-grain contacts (pairs)
+  double coordination = 0.0;  // contacts (eps_eff > 0 or force > 0) per grain, walls excluded
+  double mean_overlap = 0.0;  // mean contact strain over grain-grain contacts
+  double max_overlap = 0.0;   // largest contact strain (grain or wall)
+  std::int64_t contacts = 0;  // grain-grain contacts (pairs)
   double max_speed_m_per_s = 0.0;
 };
 
@@ -151,9 +163,15 @@ class System {
  private:
   void BuildNeighbours(int threads);
   bool NeedsRebuild() const;
+  void Pass0(int threads);
+  detail::PairGrains PairGrainArrays() const;
+  std::pair<std::uint32_t, std::uint32_t> LowerGrainsOfBlock(
+      int block, std::vector<std::uint32_t>& lower) const;
   void Pass1(int threads);
   void Pass2(int threads, double dt_s);
-  double EffectiveStrain(double strain, float& strain_max, bool update) const;
+  void Pass3(int threads, double dt_s, bool integrate);
+  void MovePositions(int threads, double dt_s);
+  double EffectiveStrain(double strain, float strain_max) const;
 
   Options options_;
   LawSetup law_;
@@ -162,20 +180,26 @@ class System {
   double stiffness_exponent_ = 1.5;
   // Grains.
   std::vector<double> x_, y_, z_, vx_, vy_, vz_, wx_, wy_, wz_;
-  std::vector<double> fx_, fy_, fz_, tx_, ty_, tz_;
+  std::vector<double> fx_, fy_, fz_;
   std::vector<double> radius_, inv_mass_, inv_inertia_;
   std::vector<double> theta_, tau_, pressure_, sum_eta_p_;
   std::vector<float> x0_, y0_, z0_;  // positions at the last neighbour build
+  bool moved_past_skin_ = false;     // some grain moved > skin/2 since the last build
   // Wall history per grain: [grain * kWalls + wall].
   std::vector<float> wall_strain_max_;
   std::vector<float> wall_spring_;  // [grain * kWalls + wall] * 3
-  // Full neighbour list (CSR, j sorted) with per-entry history in canonical orientation.
-  std::vector<std::int64_t> offsets_;
-  std::vector<std::int32_t> neighbour_;
-  std::vector<std::int32_t> reverse_;  // entry of (j, i) in j's list, minus offsets_[j]
-  std::vector<double> own_force_N_;    // F_ji = ContactForce(state_i, eps) of pass 1
+  // Half neighbour list: pair k = (i, pair_j_[k]) with i < j for k in [pair_offsets_[i],
+  // pair_offsets_[i+1]), j ascending; each pair holds its contact history once.
+  // upper_*: for grain j, the pairs (i, j) with i < j, i ascending (pair index and i).
+  std::vector<std::uint32_t> pair_offsets_, pair_j_;
+  std::vector<std::uint32_t> upper_offsets_, upper_pair_, upper_partner_;
   std::vector<float> strain_max_;
-  std::vector<float> spring_;  // 3 per entry
+  std::vector<float> spring_x_, spring_y_, spring_z_;  // Cundall-Strack spring per pair (m)
+  // Per pair and step, 4 numbers per pair together (pair_forces.h): pass 0 leaves eps_eff in
+  // [0] and eps in [3], pass 1 F_ji of the lower grain in [1] and of the upper in [2]; pass 2
+  // replaces them by the force on the lower grain [0..2] and the contact stiffness k_n + k_t
+  // [3] (0: no force), and 1/distance in inv_distance_; pass 3 gathers them per grain.
+  std::vector<double> slots_, inv_distance_;
   double list_margin_m_ = 0.0;  // reach + skin used at the last build
   double list_reach_ = 0.0;     // strain reach used at the last build
   double skin_m_ = 0.0;

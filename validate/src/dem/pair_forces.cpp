@@ -1,0 +1,290 @@
+// Pass 2, pair by pair (see pair_forces.h). Model: dem.h (law, Hertz, damping, friction).
+#include "pair_forces.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include "mpdem/calibrate/multipoint_law.h"
+
+namespace mpdem::validate::dem::detail {
+namespace {
+
+template <bool kCoulomb>
+__attribute__((always_inline)) inline void PairLoop(const PairConstants& k, const PairGrains& g,
+                                                    const std::uint32_t* lower,
+                                                    const std::uint32_t* upper, std::uint32_t begin,
+                                                    std::uint32_t end, const PairSlots& s) {
+  const double beta = k.beta, floor = k.eta_floor, n_exp = k.stiffness_exponent;
+  const double s_unload = k.unloading_stiffness_ratio, dt = k.dt_s, mu = k.friction;
+  const double two_zeta_n = 2.0 * k.normal_damping_ratio, two_zeta_t = 2.0 * k.drag_damping_ratio;
+  const double tangential_ratio = k.tangential_ratio, hertz_scale = k.hertz_scale;
+  const double youngs = k.youngs_modulus_Pa, poisson = k.poisson_ratio;
+  // Local copies: loads through pointers inside conditional code would block vectorisation.
+  const double *x = g.x, *y = g.y, *z = g.z, *vx = g.vx, *vy = g.vy, *vz = g.vz;
+  const double *wx = g.wx, *wy = g.wy, *wz = g.wz, *radius = g.radius, *inv_mass = g.inv_mass;
+  const double* theta = g.theta;
+  double *slot = s.slot, *inv_distance = s.inv_distance;
+  float *spring_x = s.spring_x, *spring_y = s.spring_y, *spring_z = s.spring_z;
+  const std::int64_t count = static_cast<std::int64_t>(end) - begin;
+  const std::uint32_t* upper_here = upper + begin;
+  double *out = slot + 4 * static_cast<std::int64_t>(begin), *out_inv = inv_distance + begin;
+  float *sx_here = spring_x + begin, *sy_here = spring_y + begin, *sz_here = spring_z + begin;
+#pragma omp simd
+  for (std::int64_t p = 0; p < count; ++p) {
+    const std::int64_t a = lower[p], c = upper_here[p];
+    const double eps_eff = out[4 * p + 0], eps = out[4 * p + 3];
+    const double theta_a = theta[a], theta_c = theta[c];
+    // Neither grain sees this contact (eta <= 0 on both sides, no overlap): no force.
+    const bool seen = !((eps_eff <= 0.0) & (eps_eff + beta * std::max(theta_a, theta_c) <= 0.0));
+    // F_ji of pass 1 from both sides (the same eps_eff: strain and memory are symmetric).
+    const double f_multi = 0.5 * (out[4 * p + 1] + out[4 * p + 2]);
+    const double ra = radius[a], rc = radius[c], length = ra + rc;
+    const law::Grain grain_a{ra, 0.0, youngs, poisson};
+    const law::Grain grain_c{rc, 0.0, youngs, poisson};
+    const double hertz_a = law::HertzForce(hertz_scale, grain_a, eps_eff);
+    const double hertz_c = law::HertzForce(hertz_scale, grain_c, eps_eff);
+    // The mean of the two grains' Hertz terms (the same number for equal radii).
+    const double f_hertz = rc != ra ? 0.5 * (hertz_a + hertz_c) : hertz_a;
+    const double f_elastic = f_multi + f_hertz;
+    const double dx = x[c] - x[a], dy = y[c] - y[a], dz = z[c] - z[a];
+    const double dist = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const bool active = seen & (f_elastic > 0.0) & (dist > 0.0);
+    const double inv_dist = 1.0 / dist;
+    const double nx = inv_dist * dx, ny = inv_dist * dy, nz = inv_dist * dz;  // from a to c
+    // Normal stiffness n F/(L eta') + 1.5 F_H/(L eps'), floored strains, S times stiffer on the
+    // unloading branch (eps_eff < eps).
+    const double eta = 0.5 * (law::Eta(eps_eff, beta, theta_a) + law::Eta(eps_eff, beta, theta_c));
+    const double eta_f = std::max(eta, floor), eps_f = std::max(eps_eff, floor);
+    const double k_virgin =
+        (n_exp * f_multi * eps_f + 1.5 * f_hertz * eta_f) / (length * eta_f * eps_f);
+    const double k_n = eps_eff < eps ? s_unload * k_virgin : k_virgin;
+    // sqrt(m_eff k_n), m_eff = 1 / (1/m_a + 1/m_c): the damping scale.
+    const double root_mk = std::sqrt(k_n / (inv_mass[a] + inv_mass[c]));
+    // Velocity of c relative to a at the contact point: v_c - w_c x (r_c n) - v_a - w_a x (r_a n).
+    const double wax = wx[a], way = wy[a], waz = wz[a], wcx = wx[c], wcy = wy[c], wcz = wz[c];
+    const double vrx = (vx[c] - rc * (wcy * nz - wcz * ny)) - (vx[a] + ra * (way * nz - waz * ny));
+    const double vry = (vy[c] - rc * (wcz * nx - wcx * nz)) - (vy[a] + ra * (waz * nx - wax * nz));
+    const double vrz = (vz[c] - rc * (wcx * ny - wcy * nx)) - (vz[a] + ra * (wax * ny - way * nx));
+    const double v_n = vrx * nx + vry * ny + vrz * nz;
+    const double f_normal = std::max(0.0, f_elastic - two_zeta_n * root_mk * v_n);
+    const double vtx = vrx - v_n * nx, vty = vry - v_n * ny, vtz = vrz - v_n * nz;
+    double ftx, fty, ftz, k_t;
+    if constexpr (kCoulomb) {
+      // Cundall-Strack: rotate the spring into the tangent plane keeping its length, add
+      // v_t dt, F_t = k_t s, |F_t| <= mu F_n (sliding shortens the spring to F_t / k_t).
+      k_t = tangential_ratio * k_n;
+      const double sx = sx_here[p], sy = sy_here[p], sz = sz_here[p];
+      const double s2 = sx * sx + sy * sy + sz * sz;
+      const double sn = sx * nx + sy * ny + sz * nz;
+      const double stx = sx - sn * nx, sty = sy - sn * ny, stz = sz - sn * nz;
+      const double st2 = stx * stx + sty * sty + stz * stz;
+      const double keep = (s2 > 0.0) & (st2 > 0.0) ? std::sqrt(s2 / st2) : 1.0;
+      double ux = keep * stx + dt * vtx, uy = keep * sty + dt * vty, uz = keep * stz + dt * vtz;
+      ftx = k_t * ux;
+      fty = k_t * uy;
+      ftz = k_t * uz;
+      const double f2 = ftx * ftx + fty * fty + ftz * ftz, f_max = mu * f_elastic;
+      const double slide = f2 > f_max * f_max ? f_max / std::sqrt(f2) : 1.0;
+      ftx *= slide;
+      fty *= slide;
+      ftz *= slide;
+      ux *= slide;
+      uy *= slide;
+      uz *= slide;
+      sx_here[p] = active ? static_cast<float>(ux) : 0.0f;
+      sy_here[p] = active ? static_cast<float>(uy) : 0.0f;
+      sz_here[p] = active ? static_cast<float>(uz) : 0.0f;
+    } else {
+      k_t = 0.0;
+      const double c_t = two_zeta_t * root_mk;
+      ftx = c_t * vtx;
+      fty = c_t * vty;
+      ftz = c_t * vtz;
+      sx_here[p] = sy_here[p] = sz_here[p] = 0.0f;
+    }
+    // Force on a (c gets the opposite).
+    out[4 * p + 0] = active ? ftx - f_normal * nx : 0.0;
+    out[4 * p + 1] = active ? fty - f_normal * ny : 0.0;
+    out[4 * p + 2] = active ? ftz - f_normal * nz : 0.0;
+    out[4 * p + 3] = active ? k_n + k_t : 0.0;
+    out_inv[p] = active ? inv_dist : 0.0;
+  }
+}
+
+// Float rounded down: the largest float <= v (v finite). Bit steps instead of nextafter so
+// that the loop vectorises; the same numbers as static_cast + nextafter(-inf).
+__attribute__((always_inline)) inline float FloatBelow(double v) {
+  const float f = static_cast<float>(v);
+  if (!(static_cast<double>(f) > v)) return f;
+  std::uint32_t bits;
+  std::memcpy(&bits, &f, sizeof bits);
+  // One float step towards -inf: |f| grows for f < 0, shrinks for f > 0; 0 -> -denorm_min.
+  const std::uint32_t stepped = f > 0.0f ? bits - 1u : (f < 0.0f ? bits + 1u : 0x80000001u);
+  float out;
+  std::memcpy(&out, &stepped, sizeof out);
+  return out;
+}
+
+__attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, double s_unload,
+                                                        const std::uint32_t* lower,
+                                                        const std::uint32_t* upper,
+                                                        std::uint32_t begin, std::uint32_t end,
+                                                        float* strain_max, double* slot) {
+  const double *x = g.x, *y = g.y, *z = g.z, *radius = g.radius;
+  const std::int64_t count = static_cast<std::int64_t>(end) - begin;
+  const std::uint32_t* upper_here = upper + begin;
+  float* max_here = strain_max + begin;
+  double* out = slot + 4 * static_cast<std::int64_t>(begin);
+  const double permanent = 1.0 - 1.0 / s_unload;
+  double largest = -std::numeric_limits<double>::infinity();
+#pragma omp simd reduction(max : largest)
+  for (std::int64_t p = 0; p < count; ++p) {
+    const std::int64_t a = lower[p], c = upper_here[p];
+    const double dx = x[c] - x[a], dy = y[c] - y[a], dz = z[c] - z[a];
+    const double length = radius[a] + radius[c];
+    const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
+    largest = std::max(largest, eps);
+    const float stored = max_here[p];
+    const float updated = eps > static_cast<double>(stored) ? FloatBelow(eps) : stored;
+    max_here[p] = updated;
+    // Contact memory (dem.h): below eps_max, eps_eff = max(eps_max - S (eps_max - eps), eps -
+    // eps_max (1 - 1/S)).
+    const double e_max = updated;
+    const double below = std::max(e_max - s_unload * (e_max - eps), eps - e_max * permanent);
+    out[4 * p + 0] = eps >= e_max ? eps : below;
+    out[4 * p + 3] = eps;
+  }
+  return largest;
+}
+
+#define MPDEM_PAIR_FORCES_BODY                                          \
+  if (constants.coulomb)                                                \
+    PairLoop<true>(constants, grains, lower, upper, begin, end, slots); \
+  else                                                                  \
+    PairLoop<false>(constants, grains, lower, upper, begin, end, slots);
+
+#define MPDEM_PAIR_STRAINS_BODY \
+  return StrainLoop(grains, unloading_stiffness_ratio, lower, upper, begin, end, strain_max, slot);
+
+using PairStrainsFn = double (*)(const PairGrains&, double, const std::uint32_t*,
+                                 const std::uint32_t*, std::uint32_t, std::uint32_t, float*,
+                                 double*);
+
+double PairStrainsBaseline(const PairGrains& grains, double unloading_stiffness_ratio,
+                           const std::uint32_t* lower, const std::uint32_t* upper,
+                           std::uint32_t begin, std::uint32_t end, float* strain_max,
+                           double* slot) {
+  MPDEM_PAIR_STRAINS_BODY
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+__attribute__((target("avx2"))) double PairStrainsAvx2(const PairGrains& grains,
+                                                       double unloading_stiffness_ratio,
+                                                       const std::uint32_t* lower,
+                                                       const std::uint32_t* upper,
+                                                       std::uint32_t begin, std::uint32_t end,
+                                                       float* strain_max, double* slot) {
+  MPDEM_PAIR_STRAINS_BODY
+}
+__attribute__((target("avx512f"))) double PairStrainsAvx512(
+    const PairGrains& grains, double unloading_stiffness_ratio, const std::uint32_t* lower,
+    const std::uint32_t* upper, std::uint32_t begin, std::uint32_t end, float* strain_max,
+    double* slot){MPDEM_PAIR_STRAINS_BODY}
+#endif
+
+PairStrainsFn SelectStrains() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f")) return PairStrainsAvx512;
+  if (__builtin_cpu_supports("avx2")) return PairStrainsAvx2;
+#endif
+  return PairStrainsBaseline;
+}
+
+const PairStrainsFn kPairStrains = SelectStrains();
+
+using PairForcesFn = void (*)(const PairConstants&, const PairGrains&, const std::uint32_t*,
+                              const std::uint32_t*, std::uint32_t, std::uint32_t, const PairSlots&);
+
+void PairForcesBaseline(const PairConstants& constants, const PairGrains& grains,
+                        const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
+                        std::uint32_t end, const PairSlots& slots) {
+  MPDEM_PAIR_FORCES_BODY
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+__attribute__((target("avx2"))) void PairForcesAvx2(const PairConstants& constants,
+                                                    const PairGrains& grains,
+                                                    const std::uint32_t* lower,
+                                                    const std::uint32_t* upper, std::uint32_t begin,
+                                                    std::uint32_t end, const PairSlots& slots) {
+  MPDEM_PAIR_FORCES_BODY
+}
+__attribute__((target("avx512f"))) void PairForcesAvx512(
+    const PairConstants& constants, const PairGrains& grains, const std::uint32_t* lower,
+    const std::uint32_t* upper, std::uint32_t begin, std::uint32_t end,
+    const PairSlots& slots){MPDEM_PAIR_FORCES_BODY}
+#endif
+
+PairForcesFn Select() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f")) return PairForcesAvx512;
+  if (__builtin_cpu_supports("avx2")) return PairForcesAvx2;
+#endif
+  return PairForcesBaseline;
+}
+
+const PairForcesFn kPairForces = Select();
+
+int Available() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f")) return 3;
+  if (__builtin_cpu_supports("avx2")) return 2;
+#endif
+  return 1;
+}
+
+}  // namespace
+
+int AvailablePairVariants() { return Available(); }
+
+double PairStrainsVariant(int variant, const PairGrains& grains, double unloading_stiffness_ratio,
+                          const std::uint32_t* lower, const std::uint32_t* upper,
+                          std::uint32_t begin, std::uint32_t end, float* strain_max, double* slot) {
+  PairStrainsFn f = PairStrainsBaseline;
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (variant == 1) f = PairStrainsAvx2;
+  if (variant == 2) f = PairStrainsAvx512;
+#endif
+  return f(grains, unloading_stiffness_ratio, lower, upper, begin, end, strain_max, slot);
+}
+
+void PairForcesVariant(int variant, const PairConstants& constants, const PairGrains& grains,
+                       const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
+                       std::uint32_t end, const PairSlots& slots) {
+  PairForcesFn f = PairForcesBaseline;
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (variant == 1) f = PairForcesAvx2;
+  if (variant == 2) f = PairForcesAvx512;
+#endif
+  f(constants, grains, lower, upper, begin, end, slots);
+}
+
+double PairStrains(const PairGrains& grains, double unloading_stiffness_ratio,
+                   const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
+                   std::uint32_t end, float* strain_max, double* slot) {
+  return kPairStrains(grains, unloading_stiffness_ratio, lower, upper, begin, end, strain_max,
+                      slot);
+}
+
+void PairForces(const PairConstants& constants, const PairGrains& grains,
+                const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
+                std::uint32_t end, const PairSlots& slots) {
+  kPairForces(constants, grains, lower, upper, begin, end, slots);
+}
+
+}  // namespace mpdem::validate::dem::detail

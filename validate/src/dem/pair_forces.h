@@ -1,0 +1,60 @@
+// Pass 2 of the DEM kernel: the force of every grain-grain pair, evaluated once per pair and
+// written to the pair's slot (kernel.cpp gathers the slots per grain in pass 3).
+//
+// The loop runs over pairs (not grains) and is written without branches (selects), so that
+// the compiler vectorises it; it is compiled for AVX-512, AVX2 and baseline x86-64
+// (target_clones) without FMA contraction (-ffp-contract=off in CMake), so every clone gives
+// the same bits: IEEE +, *, /, sqrt are exact per lane and nothing is summed across lanes.
+#pragma once
+
+#include <cstdint>
+
+namespace mpdem::validate::dem::detail {
+
+// Grain arrays (structure of arrays, indexed by grain).
+struct PairGrains {
+  const double *x, *y, *z, *vx, *vy, *vz, *wx, *wy, *wz;
+  const double *radius, *inv_mass, *theta;
+};
+
+// Per-pair arrays, indexed by pair k. On entry slot[4k..4k+3] = eps_eff, F_ji of the lower
+// grain, F_ji of the upper grain, eps; on exit slot[4k..4k+2] = force on the lower grain (N),
+// slot[4k+3] = contact stiffness k_n + k_t (N/m, 0: no force), inv_distance[k] = 1/distance
+// (1/m). spring_x/y/z: the Cundall-Strack spring (m), updated (zeroed without contact).
+struct PairSlots {
+  double *slot, *inv_distance;
+  float *spring_x, *spring_y, *spring_z;
+};
+
+struct PairConstants {
+  double beta, hertz_scale, youngs_modulus_Pa, poisson_ratio;
+  double unloading_stiffness_ratio, tangential_ratio, normal_damping_ratio, drag_damping_ratio;
+  double eta_floor, stiffness_exponent, friction, dt_s;
+  bool coulomb;
+};
+
+// Pass 0 for pairs [begin, end) (lower grain lower[k - begin], upper grain upper[k]): contact
+// strain eps = (R_a + R_c - |x_c - x_a|) / (R_a + R_c), the pair's stored maximum strain
+// updated (rounded down to float, dem.h), slot[4k] = eps_eff and slot[4k+3] = eps. Returns the
+// largest eps (a max: exact in any order).
+double PairStrains(const PairGrains& grains, double unloading_stiffness_ratio,
+                   const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
+                   std::uint32_t end, float* strain_max, double* slot);
+
+// Pairs [begin, end): lower grain lower[k - begin], upper grain upper[k].
+void PairForces(const PairConstants& constants, const PairGrains& grains,
+                const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
+                std::uint32_t end, const PairSlots& slots);
+
+// For tests: the same passes through one compiled variant (0 baseline x86-64, 1 AVX2,
+// 2 AVX-512; variants this CPU cannot run are skipped by AvailablePairVariants). The
+// dispatching functions above use the widest available one.
+int AvailablePairVariants();
+double PairStrainsVariant(int variant, const PairGrains& grains, double unloading_stiffness_ratio,
+                          const std::uint32_t* lower, const std::uint32_t* upper,
+                          std::uint32_t begin, std::uint32_t end, float* strain_max, double* slot);
+void PairForcesVariant(int variant, const PairConstants& constants, const PairGrains& grains,
+                       const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
+                       std::uint32_t end, const PairSlots& slots);
+
+}  // namespace mpdem::validate::dem::detail
