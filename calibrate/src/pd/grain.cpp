@@ -89,6 +89,7 @@ Grain BuildFamilies(std::vector<double> position_m, std::vector<double> volume_m
   g.spacing_m = spacing_m;
   g.horizon_m = horizon_m;
   g.influence = influence;
+  g.partial_volume = partial_volume;
   g.nodes = n;
 
   double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
@@ -176,7 +177,6 @@ Grain BuildFamilies(std::vector<double> position_m, std::vector<double> volume_m
   MPDEM_ASSERT(bonds < (std::int64_t{1} << 40), "bond count out of range");
   g.neighbor.resize(bonds);
   g.bond_length_m.resize(bonds);
-  g.bond_weight.resize(bonds);
   g.weighted_volume.assign(n, 0.0);
 #pragma omp parallel for schedule(static)
   for (int i = 0; i < n; ++i) {
@@ -188,13 +188,9 @@ Grain BuildFamilies(std::vector<double> position_m, std::vector<double> volume_m
       const double len = std::sqrt((xj[0] - xi[0]) * (xj[0] - xi[0]) +
                                    (xj[1] - xi[1]) * (xj[1] - xi[1]) +
                                    (xj[2] - xi[2]) * (xj[2] - xi[2]));
-      double taper = 1.0;
-      if (partial_volume && len > horizon_m - 0.5 * spacing_m)
-        taper = std::clamp((horizon_m + 0.5 * spacing_m - len) / spacing_m, 0.0, 1.0);
       g.neighbor[b] = j;
       g.bond_length_m[b] = len;
-      g.bond_weight[b] = g.Omega(len) * taper * g.volume_m3[j];
-      m += g.bond_weight[b] * len * len;
+      m += g.BondWeight(b) * len * len;
       ++b;
     }
     g.weighted_volume[i] = m;

@@ -22,106 +22,115 @@ LpsKernel::LpsKernel(const Grain& grain, const LpsMaterial& material)
   ab_.assign(2 * n, 0.0);
   alpha_.resize(n);
   for (int i = 0; i < n; ++i) alpha_[i] = 15.0 * mu / grain.weighted_volume[i];
-  ElasticCoefficients();
+  // Elastic state: A_i = (3k - 5 mu) theta_i / m_i (set by pass 1), B_i = 15 mu / m_i.
+  for (int i = 0; i < n; ++i) ab_[2 * i + 1] = alpha_[i];
+  deformed_length_m_.assign(grain.bonds(), 0.0);
   if (plastic()) {
     psi0_.resize(n);
     for (int i = 0; i < n; ++i) {
       double m2 = 0.0;  // M2_i = sum_j omega^2 |xi|^2 taper V_j
       for (std::int64_t b = grain.offset[i]; b < grain.offset[i + 1]; ++b) {
         const double len = grain.bond_length_m[b];
-        m2 += grain.Omega(len) * grain.bond_weight[b] * len * len;
+        m2 += grain.Omega(len) * grain.BondWeight(b) * len * len;
       }
       const double m = grain.weighted_volume[i];
       psi0_[i] = 2.5 * material.yield_stress_Pa * material.yield_stress_Pa * m2 / (m * m);
     }
     edp_.assign(grain.bonds(), 0.0);
-    MPDEM_ASSERT(grain.bonds() < (std::int64_t{1} << 31), "too many bonds for 32-bit reverse index");
-    reverse_.resize(grain.bonds());
-    for (int i = 0; i < n; ++i)
-      for (std::int64_t b = grain.offset[i]; b < grain.offset[i + 1]; ++b) {
-        const int j = grain.neighbor[b];
-        const auto begin = grain.neighbor.begin() + grain.offset[j];
-        const auto end = grain.neighbor.begin() + grain.offset[j + 1];
-        const auto it = std::lower_bound(begin, end, i);
-        MPDEM_ASSERT(it != end && *it == i, "families must be symmetric");
-        reverse_[b] = static_cast<std::int32_t>(it - grain.neighbor.begin());
-      }
+    edp_reverse_.assign(grain.bonds(), 0.0);
   }
   if (material.critical_stretch > 0.0) broken_.assign(grain.bonds(), 0);
   pair_offset_.assign(n + 1, 0);
 }
 
-void LpsKernel::ElasticCoefficients() {
-  // Elastic state: A_i = (3k - 5 mu) theta_i / m_i, B_i = 15 mu / m_i; A is set per pass.
-  for (int i = 0; i < grain_.nodes; ++i) ab_[2 * i + 1] = alpha_[i];
-}
-
 std::int64_t LpsKernel::bytes_per_bond() const {
-  std::int64_t bytes = sizeof(std::int32_t) + 2 * sizeof(double);  // neighbour, |xi|, weight
-  if (plastic()) bytes += sizeof(double) + sizeof(std::int32_t);
+  // neighbour, |xi| (Grain) and |Y| (pass 1 -> pass 2); the weight is recomputed.
+  std::int64_t bytes = sizeof(std::int32_t) + 2 * sizeof(double);
+  if (plastic()) bytes += 2 * sizeof(double);  // e^dp of both directions
   if (!broken_.empty()) bytes += 1;
   return bytes;
 }
 
+template <class F>
+void LpsKernel::Dispatch(F&& f) const {
+  const bool inverse = grain_.influence == Influence::kInverseLength;
+  const bool taper = grain_.partial_volume, plastic_state = plastic(), fracture = !broken_.empty();
+  auto by_fracture = [&]<bool I, bool T, bool P>() {
+    if (fracture) f.template operator()<I, T, P, true>(); else f.template operator()<I, T, P, false>();
+  };
+  auto by_plastic = [&]<bool I, bool T>() {
+    if (plastic_state) by_fracture.template operator()<I, T, true>(); else by_fracture.template operator()<I, T, false>();
+  };
+  auto by_taper = [&]<bool I>() {
+    if (taper) by_plastic.template operator()<I, true>(); else by_plastic.template operator()<I, false>();
+  };
+  if (inverse) by_taper.template operator()<true>(); else by_taper.template operator()<false>();
+}
+
 void LpsKernel::ThetaPass(const double* y, int threads) {
+  Dispatch([&]<bool I, bool T, bool P, bool F>() { ThetaPassT<I, T, P, F>(y, threads); });
+}
+
+template <bool kInverse, bool kTaper, bool kPlastic, bool kFracture>
+void LpsKernel::ThetaPassT(const double* y, int threads) {
   const Grain& g = grain_;
   const std::int64_t* off = g.offset.data();
   const std::int32_t* nb = g.neighbor.data();
-  const double* len = g.bond_length_m.data();
-  const double* w = g.bond_weight.data();
+  const double* len_of = g.bond_length_m.data();
+  const double* vol = g.volume_m3.data();
+  const double* edp = edp_.data();
+  double* rlen = deformed_length_m_.data();
   const double sc = material_.critical_stretch;
-  const bool fracture = !broken_.empty();
   std::uint8_t* broken = broken_.data();
   const double k = material_.bulk_modulus_Pa, mu = material_.shear_modulus_Pa;
-  const bool elastic = !plastic();
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (int i = 0; i < g.nodes; ++i) {
     const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
-    double acc = 0.0;
+    double acc = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
     for (std::int64_t b = off[i]; b < off[i + 1]; ++b) {
       const int j = nb[b];
       const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
       const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
-      const double e = r - len[b];
-      if (fracture) {
+      rlen[b] = r;
+      const double len = len_of[b];
+      const double e = r - len;
+      if constexpr (kFracture) {
         // Both copies of a bond see the same stretch (exact negation), so both break together.
-        if (!broken[b] && e > sc * len[b]) broken[b] = 1;
+        if (!broken[b] && e > sc * len) broken[b] = 1;
         if (broken[b]) continue;
       }
-      acc += w[b] * len[b] * e;
+      const double tv = (kTaper ? g.Taper(len) : 1.0) * vol[j];  // taper V_j
+      acc += (kInverse ? tv : tv * len) * e;                       // omega |xi| taper V_j e
+      if constexpr (kPlastic) {
+        const double ep = e - edp[b];
+        if constexpr (kInverse) {  // omega w = taper V_j / |xi|^2
+          const double q = ep / len;
+          s1 += tv * q * q;
+          s2 += tv * q;
+          s3 += tv;
+        } else {
+          s1 += tv * ep * ep;
+          s2 += tv * ep * len;
+          s3 += tv * len * len;
+        }
+      }
     }
     const double m = g.weighted_volume[i];
-    theta_[i] = 3.0 * acc / m;
-    if (elastic) ab_[2 * i] = (3.0 * k - 5.0 * mu) * theta_[i] / m;
-  }
-}
-
-void LpsKernel::ReturnPass(const double* y, int threads) {
-  const Grain& g = grain_;
-  const double k = material_.bulk_modulus_Pa;
-  const bool fracture = !broken_.empty();
-  const bool unit_omega = g.influence == Influence::kOne;
-#pragma omp parallel for schedule(static) num_threads(threads)
-  for (int i = 0; i < g.nodes; ++i) {
-    const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
-    const double th3 = theta_[i] / 3.0;
-    double norm2 = 0.0;  // |t_trial|^2 / alpha^2 = sum omega w (e^d - e^dp)^2
-    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
-      if (fracture && broken_[b]) continue;
-      const int j = g.neighbor[b];
-      const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
-      const double len = g.bond_length_m[b];
-      const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
-      const double ed = r - len - th3 * len - edp_[b];
-      norm2 += (unit_omega ? 1.0 : 1.0 / len) * g.bond_weight[b] * ed * ed;
+    const double theta = 3.0 * acc / m;
+    theta_[i] = theta;
+    if constexpr (!kPlastic) {
+      ab_[2 * i] = (3.0 * k - 5.0 * mu) * theta / m;
+    } else {
+      // Radial return (Mitchell): s = min(1, sqrt(2 psi0) / |t_trial|), |t_trial| = alpha sqrt(norm2).
+      const double th3 = theta / 3.0;
+      const double norm2 = std::max(0.0, s1 - 2.0 * th3 * s2 + th3 * th3 * s3);
+      const double a = alpha_[i];
+      const double trial = a * std::sqrt(norm2);
+      const double limit = std::sqrt(2.0 * psi0_[i]);
+      const double s = trial > limit ? limit / trial : 1.0;
+      ab_[2 * i] = 3.0 * k * theta / m - s * a * th3;
+      ab_[2 * i + 1] = s * a;
     }
-    const double a = alpha_[i];
-    const double trial = a * std::sqrt(norm2);
-    const double limit = std::sqrt(2.0 * psi0_[i]);
-    const double s = trial > limit ? limit / trial : 1.0;
-    const double m = g.weighted_volume[i];
-    ab_[2 * i] = 3.0 * k * theta_[i] / m - s * a * th3;
-    ab_[2 * i + 1] = s * a;
   }
 }
 
@@ -130,29 +139,25 @@ void LpsKernel::ComputeForce(std::span<const double> y_span, std::span<double> f
   MPDEM_ASSERT(y_span.size() == 3 * static_cast<std::size_t>(g.nodes) && force.size() == y_span.size(),
                "positions and forces must be [3n]");
   const double* y = y_span.data();
-  ThetaPass(y, threads);
-  if (plastic()) ReturnPass(y, threads);
-
-  if (plastic()) {
-    if (broken_.empty()) ForcePass<true, false>(y, force.data(), threads); else ForcePass<true, true>(y, force.data(), threads);
-  } else {
-    if (broken_.empty()) ForcePass<false, false>(y, force.data(), threads); else ForcePass<false, true>(y, force.data(), threads);
-  }
+  double* f = force.data();
+  Dispatch([&]<bool I, bool T, bool P, bool F>() {
+    ThetaPassT<I, T, P, F>(y, threads);
+    ForcePassT<I, T, P, F>(y, f, threads);
+  });
 }
 
-template <bool kPlastic, bool kFracture>
-void LpsKernel::ForcePass(const double* y, double* f, int threads) const {
+template <bool kInverse, bool kTaper, bool kPlastic, bool kFracture>
+void LpsKernel::ForcePassT(const double* y, double* f, int threads) const {
   const Grain& g = grain_;
   const std::int64_t* off = g.offset.data();
   const std::int32_t* nb = g.neighbor.data();
-  const double* len = g.bond_length_m.data();
-  const double* w = g.bond_weight.data();
+  const double* len_of = g.bond_length_m.data();
+  const double* rlen = deformed_length_m_.data();
   const double* ab = ab_.data();
   const double* vol = g.volume_m3.data();
   const double* edp = edp_.data();
-  const std::int32_t* rev = reverse_.data();
+  const double* edp_rev = edp_reverse_.data();
   const std::uint8_t* broken = broken_.data();
-  constexpr bool fracture = kFracture, plastic_state = kPlastic;
   const bool repulsion = material_.repulsion;
   const double cs_over_delta = c_short_ / g.horizon_m, cap = short_cap_m_;
 #pragma omp parallel for schedule(static) num_threads(threads)
@@ -163,18 +168,22 @@ void LpsKernel::ForcePass(const double* y, double* f, int threads) const {
     for (std::int64_t b = off[i]; b < off[i + 1]; ++b) {
       const int j = nb[b];
       const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
-      const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
-      const double e = r - len[b];
-      double scalar = 0.0;  // (t_ij + t_ji) taper V_j
-      if (!fracture || !broken[b]) {  // compile-time true without fracture
-        scalar = w[b] * ((ai + ab[2 * j]) * len[b] + (bi + ab[2 * j + 1]) * e);
-        if constexpr (plastic_state) scalar -= w[b] * (bi * edp[b] + ab[2 * j + 1] * edp[rev[b]]);
+      const double r = rlen[b], len = len_of[b];
+      const double e = r - len;
+      // num / (omega^-1 |Y|) = (t_ij + t_ji) taper V_j / |Y| - repulsion / |Y|; omega^-1 = |xi| or 1.
+      double num = 0.0;
+      if (!kFracture || !broken[b]) {
+        const double tv = (kTaper ? g.Taper(len) : 1.0) * vol[j];
+        const double bj = ab[2 * j + 1];
+        double bracket = (ai + ab[2 * j]) * len + (bi + bj) * e;
+        if constexpr (kPlastic) bracket -= bi * edp[b] + bj * edp_rev[b];
+        num = tv * bracket;
       }
       if (repulsion) {
-        const double dmin = std::min(0.9 * len[b], cap);
-        if (r < dmin) scalar -= cs_over_delta * (dmin - r) * vol[j];
+        const double dmin = std::min(0.9 * len, cap);
+        if (r < dmin) num -= cs_over_delta * (dmin - r) * vol[j] * (kInverse ? len : 1.0);
       }
-      const double s = scalar / r;
+      const double s = num / (kInverse ? len * r : r);
       f0 += s * d0;
       f1 += s * d1;
       f2 += s * d2;
@@ -197,12 +206,24 @@ void LpsKernel::ForcePass(const double* y, double* f, int threads) const {
   }
 }
 
+void LpsKernel::RefreshReversePlastic(int threads) {
+  const Grain& g = grain_;
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (int i = 0; i < g.nodes; ++i)
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+      const int j = g.neighbor[b];
+      const auto begin = g.neighbor.begin() + g.offset[j], end = g.neighbor.begin() + g.offset[j + 1];
+      const auto it = std::lower_bound(begin, end, i);
+      MPDEM_ASSERT(it != end && *it == i, "families must be symmetric");
+      edp_reverse_[b] = edp_[it - g.neighbor.begin()];
+    }
+}
+
 LpsEnergies LpsKernel::Energies(std::span<const double> y_span, int threads,
                                 std::vector<double>* density) {
   const Grain& g = grain_;
   const double* y = y_span.data();
   ThetaPass(y, threads);
-  if (plastic()) ReturnPass(y, threads);
   const double k = material_.bulk_modulus_Pa;
   const bool fracture = !broken_.empty(), plastic_state = plastic();
   const double cs_over_delta = c_short_ / g.horizon_m, cap = short_cap_m_;
@@ -219,7 +240,7 @@ LpsEnergies LpsKernel::Energies(std::span<const double> y_span, int threads,
       const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
       if (!fracture || !broken_[b]) {
         const double ed = r - len - th3 * len - (plastic_state ? edp_[b] : 0.0);
-        dev += g.bond_weight[b] * ed * ed;
+        dev += g.BondWeight(b) * ed * ed;
       }
       const double dmin = std::min(0.9 * len, cap);
       if (material_.repulsion && r < dmin) rep += g.volume_m3[j] * (dmin - r) * (dmin - r);
@@ -290,6 +311,7 @@ double LpsKernel::CommitPlastic(std::span<const double> y_span, int threads) {
       edp_[b] += (1.0 - s) * (ed - edp_[b]);
     }
   }
+  RefreshReversePlastic(threads);
   return dissipation;
 }
 
@@ -365,7 +387,7 @@ std::vector<double> LpsKernel::StiffnessBound() const {
     const double m = g.weighted_volume[i];
     c[i] = std::abs(3.0 * k - 5.0 * mu) / m;
     double s = 0.0;
-    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) s += g.bond_weight[b] * g.bond_length_m[b];
+    for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) s += g.BondWeight(b) * g.bond_length_m[b];
     p[i] = 3.0 * s / m;
   }
   std::vector<double> bound(n);
@@ -375,7 +397,7 @@ std::vector<double> LpsKernel::StiffnessBound() const {
     double sx = 0.0, sy = 0.0, sz = 0.0;  // S_i = sum_j w |xi| M_ij (zero inside the body)
     for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
       const int j = g.neighbor[b];
-      const double len = g.bond_length_m[b], w = g.bond_weight[b];
+      const double len = g.bond_length_m[b], w = g.BondWeight(b);
       direct += w * (alpha_[i] + alpha_[j]);
       coupling += w * len * c[j] * p[j];
       for (int a = 0; a < 3; ++a) {
@@ -413,8 +435,9 @@ std::vector<double> LpsKernel::NodeDamage() const {
   for (int i = 0; i < g.nodes; ++i) {
     double total = 0.0, lost = 0.0;
     for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
-      total += g.bond_weight[b];
-      if (broken_[b]) lost += g.bond_weight[b];
+      const double w = g.BondWeight(b);
+      total += w;
+      if (broken_[b]) lost += w;
     }
     damage[i] = total > 0 ? lost / total : 0.0;
   }

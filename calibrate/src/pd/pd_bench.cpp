@@ -8,13 +8,14 @@
 #include <iostream>
 
 #include "mpdem/calibrate/pd/lps.h"
+#include "mpdem/engine/bench_args.h"
 
 namespace mpdem::calibrate::pd {
 
 namespace {
 
 int RunBench(const std::vector<std::string>& args, std::ostream& out) {
-  CLI::App app{"mpdem bench pd: PD force evaluation per node-step and per bond"};
+  CLI::App app{"PD force evaluation (dilatation and force passes) per node-step and per bond", "mpdem bench pd"};
   std::string node_set = "cubic", influence = "inverse_length";
   int nodes_across = 20, steps = 10, threads = 1;
   double yield_stress_Pa = 0.0, min_time_s = 0.5;
@@ -27,13 +28,7 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
   app.add_option("--yield-stress", yield_stress_Pa, "Pa; > 0 times the plastic kernel (three passes)");
   app.add_option("--min-time", min_time_s, "seconds of timing per measurement");
   app.add_flag("--json", json, "print JSON");
-  std::vector<std::string> reversed(args.rbegin(), args.rend());
-  try {
-    app.parse(reversed);
-  } catch (const CLI::ParseError& e) {
-    std::cerr << "mpdem bench pd: " << e.what() << "\n" << app.help();
-    return e.get_exit_code() == 0 ? 0 : 2;
-  }
+  if (const auto status = engine::ParseBenchArgs(app, args, out)) return *status;
   GrainOptions go;
   go.node_set = *NodeSetFromString(node_set);
   go.nodes_across = nodes_across;

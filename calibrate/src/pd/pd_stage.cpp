@@ -68,7 +68,9 @@ PdSetup Setup(const Json& p) {
 class PlateConfinementStage final : public engine::StageKind {
  public:
   std::string name() const override { return "pd.plate_confinement"; }
-  int version() const override { return 1; }
+  // 2: one-sqrt kernel (results change by rounding), contact mass along the plate normals and
+  // the stall rule of plate_confinement.h (iteration counts and unconverged steps change).
+  int version() const override { return 2; }
   std::string doc() const override {
     return "Peridynamic single grain (linear peridynamic solid, Mitchell plasticity, optional "
            "critical-stretch fracture) squeezed quasi-statically by up to 12 rigid frictionless "

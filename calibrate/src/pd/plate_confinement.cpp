@@ -71,12 +71,29 @@ std::array<double, kPlates> AddPlatePenalty(const Plates& p, const Grain& g, con
   return reaction;
 }
 
-// a = G f - G Q (Q^T G Q)^-1 Q^T G f with f = V F and G = 1/(Lambda V): the acceleration
-// keeps no rigid-mode component (DESIGN 3.4). Works on the force density in place.
+// Symmetric 3x3 per node, stored (xx, yy, zz, xy, xz, yz).
+using Sym3 = std::array<double, 6>;
+
+inline void Apply(const Sym3& m, const double* v, double* out) {
+  out[0] = m[0] * v[0] + m[3] * v[1] + m[4] * v[2];
+  out[1] = m[3] * v[0] + m[1] * v[1] + m[5] * v[2];
+  out[2] = m[4] * v[0] + m[5] * v[1] + m[2] * v[2];
+}
+
+Sym3 Inverse(const Sym3& m) {
+  const double c00 = m[1] * m[2] - m[5] * m[5], c01 = m[4] * m[5] - m[3] * m[2], c02 = m[3] * m[5] - m[4] * m[1];
+  const double det = m[0] * c00 + m[3] * c01 + m[4] * c02;
+  MPDEM_ASSERT(det > 0.0, "relaxation mass must be positive definite");
+  return {c00 / det, (m[0] * m[2] - m[4] * m[4]) / det, (m[0] * m[1] - m[3] * m[3]) / det,
+          c01 / det, c02 / det, (m[3] * m[4] - m[0] * m[5]) / det};
+}
+
+// a = G f - G Q (Q^T G Q)^-1 Q^T G f with f = V F and G = Lambda^-1 / V (3x3 per node): the
+// acceleration keeps no rigid-mode component (DESIGN 3.4). Works on the force density in place.
 // Only the translations that no plate resists are removed (`free_translation`, an orthonormal
 // basis of the complement of the present plates' normals): a translation along a plate normal
 // is how the grain finds the balance of opposite plates, and removing it fights the contact.
-void RemoveRigidModes(const Grain& g, const std::vector<double>& y, const std::vector<double>& lambda,
+void RemoveRigidModes(const Grain& g, const std::vector<double>& y, const std::vector<Sym3>& inv_mass,
                       const std::vector<Eigen::Vector3d>& free_translation, std::vector<double>& force) {
   const int modes = 3 + static_cast<int>(free_translation.size());
   Eigen::MatrixXd qgq = Eigen::MatrixXd::Zero(modes, modes);
@@ -87,14 +104,19 @@ void RemoveRigidModes(const Grain& g, const std::vector<double>& y, const std::v
     return free_translation[k - 3];
   };
   for (int i = 0; i < g.nodes; ++i) {
-    const double gi = 1.0 / (lambda[i] * g.volume_m3[i]);
+    // G_i f_i = Lambda_i^-1 F_i and G_i q = Lambda_i^-1 q / V_i.
     const Eigen::Vector3d yi(y[3 * i], y[3 * i + 1], y[3 * i + 2]);
-    const Eigen::Vector3d fi = g.volume_m3[i] * Eigen::Vector3d(force[3 * i], force[3 * i + 1], force[3 * i + 2]);
-    Eigen::Vector3d q[6];
-    for (int k = 0; k < modes; ++k) q[k] = mode(k, yi);
+    double gf[3];
+    Apply(inv_mass[i], &force[3 * i], gf);
+    Eigen::Vector3d q[6], gq[6];
     for (int k = 0; k < modes; ++k) {
-      qgf[k] += gi * q[k].dot(fi);
-      for (int l = 0; l < modes; ++l) qgq(k, l) += gi * q[k].dot(q[l]);
+      q[k] = mode(k, yi);
+      Apply(inv_mass[i], q[k].data(), gq[k].data());
+      gq[k] /= g.volume_m3[i];
+    }
+    for (int k = 0; k < modes; ++k) {
+      qgf[k] += q[k][0] * gf[0] + q[k][1] * gf[1] + q[k][2] * gf[2];
+      for (int l = 0; l < modes; ++l) qgq(k, l) += q[k].dot(gq[l]);
     }
   }
   const Eigen::VectorXd mu = qgq.fullPivLu().solve(qgf);
@@ -194,14 +216,14 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     }
   }
 
-  // Relaxation masses (per node, same for its 3 components): bonds now, plus the penalty for
-  // the nodes near a plate, refreshed every load step.
+  // Relaxation masses: the bond part (Gershgorin, isotropic per node) now, plus the penalty for
+  // the nodes near a plate (a 3x3 block per node), refreshed every load step.
   const std::vector<double> bond_mass = [&] {
     std::vector<double> m = kernel.StiffnessBound();
     for (double& v : m) v *= 0.25 * o.mass_safety;
     return m;
   }();
-  std::vector<double> mass = bond_mass;
+  std::vector<Sym3> mass(n), inv_mass(n);
   const double penalty = o.contact_stiffness_factor * kernel.repulsion_constant() *
                          g.spacing_m * g.spacing_m * g.spacing_m / g.horizon_m;
   const double penalty_mass = 0.25 * o.mass_safety * penalty;
@@ -212,6 +234,8 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
   const double force_floor = 1e-9 * material.bulk_modulus_Pa * g.spacing_m * g.spacing_m;
   std::array<double, kPlates> force_prev{};
   double work = 0.0, dissipation = 0.0;
+  int consecutive_stalls = 0;
+  constexpr double kStallResidual = 100.0;
 
   for (int s = 1; s <= o.steps; ++s) {
     std::array<double, kPlates> d{};
@@ -225,24 +249,37 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       for (int k = 0; k < 3 * n; ++k) y[k] = 2.0 * y_prev[k] - y_prev2[k];
     ProjectOnPlates(plates, y, nullptr);
     kernel.BuildShortRangePairs(y, 2.0 * g.spacing_m);
+    // Nodes within 2h of a plate may touch it during the step: they carry the penalty mass
+    // (along that plate's normal, or isotropically), so the step stays stable.
     for (int i = 0; i < n; ++i) {
-      mass[i] = bond_mass[i];
-      for (int a = 0; a < kPlates; ++a)
-        if (plates.present[a] && Dot(plates.normal[a], &y[3 * i]) > plates.contact_plane[a] - 2.0 * g.spacing_m) {
-          mass[i] += penalty_mass;
+      Sym3 m{bond_mass[i], bond_mass[i], bond_mass[i], 0.0, 0.0, 0.0};
+      for (int a = 0; a < kPlates; ++a) {
+        if (!plates.present[a] || Dot(plates.normal[a], &y[3 * i]) <= plates.contact_plane[a] - 2.0 * g.spacing_m) continue;
+        if (!o.anisotropic_contact_mass) {
+          for (int c = 0; c < 3; ++c) m[c] += penalty_mass;
           break;
         }
+        const Vec3& nv = plates.normal[a];
+        m[0] += penalty_mass * nv[0] * nv[0];
+        m[1] += penalty_mass * nv[1] * nv[1];
+        m[2] += penalty_mass * nv[2] * nv[2];
+        m[3] += penalty_mass * nv[0] * nv[1];
+        m[4] += penalty_mass * nv[0] * nv[2];
+        m[5] += penalty_mass * nv[1] * nv[2];
+      }
+      mass[i] = m;
+      inv_mass[i] = Inverse(m);
     }
     std::fill(v.begin(), v.end(), 0.0);
 
     std::array<double, kPlates> reaction{};
     double residual = 1e300, best_residual = 1e300, best_residual_ago = 1e300, checkpoint_residual = 1e300;
-    bool converged = false;
+    bool converged = false, stalled = false, inverted = false;
     std::int64_t it = 0;
     for (; it < o.max_iterations; ++it) {
       kernel.ComputeForce(y, force, o.threads);
       reaction = AddPlatePenalty(plates, g, y, penalty, force, nullptr);
-      if (o.remove_rigid_modes) RemoveRigidModes(g, y, mass, free_translation, force);
+      if (o.remove_rigid_modes) RemoveRigidModes(g, y, inv_mass, free_translation, force);
       double norm2 = 0.0, scale = force_floor;
       for (int i = 0; i < n; ++i)
         for (int c = 0; c < 3; ++c) norm2 += (force[3 * i + c] * g.volume_m3[i]) * (force[3 * i + c] * g.volume_m3[i]);
@@ -253,17 +290,29 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
         converged = true;
         break;
       }
-      // Stalled relaxation of a crushed grain (collapse, DESIGN 3.5): no halving of the best
-      // residual in 2000 iterations while some bond is squeezed below 0.3 of its length ends
-      // the step as unconverged. Without crushed bonds a plateau is only slow relaxation (e.g.
-      // at the onset of yield), so the step goes on to max_iterations.
+      // Stalled relaxation (collapse, DESIGN 3.5): no halving of the best residual in 2000
+      // iterations ends the step as unconverged when some bond is squeezed below 0.3 of its
+      // length, or when the residual is still above kStallResidual x tolerance (1% of the
+      // plate force: no equilibrium in sight; at n = 12 such triaxial steps sat at 4-8% for
+      // 20 000 iterations). A plateau close to the tolerance is slow relaxation (e.g. at the
+      // onset of yield: a step converged at 3 108 iterations after a plateau), so it goes on.
       if (residual < best_residual) best_residual = residual;
-      if (it % 1000 == 0) {
-        if (it >= 3000 && best_residual > 0.5 * best_residual_ago && kernel.MinBondRatio(y) < 0.3) break;
+      if (it % 1000 == 0 && it > 0) {
+        // An inverted bond (projected length <= 0) is collapse whatever the relaxation does
+        // next (DESIGN 3.5): end the step here instead of relaxing a crushed grain.
+        if (kernel.MinBondRatio(y) <= 0.0) {
+          inverted = true;
+          break;
+        }
+        if (it >= 3000 && best_residual > 0.5 * best_residual_ago &&
+            (best_residual > kStallResidual * o.tolerance || kernel.MinBondRatio(y) < 0.3)) {
+          stalled = true;
+          break;
+        }
         best_residual_ago = checkpoint_residual;
         checkpoint_residual = best_residual;
       }
-      for (int k = 0; k < 3 * n; ++k) accel[k] = force[k] / mass[k / 3];
+      for (int i = 0; i < n; ++i) Apply(inv_mass[i], &force[3 * i], &accel[3 * i]);
       // Damping from the Rayleigh quotient of the local diagonal stiffness (Kilic & Madenci):
       // c = 2 sqrt(u^T K u / u^T u), K_kk = -(a_k^n - a_k^{n-1}) / v_k^{n-1/2}.
       double c = 0.0;
@@ -287,7 +336,11 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
 
     // Step bookkeeping.
     const double ratio = kernel.MinBondRatio(y);
-    const bool collapsed = ratio < o.collapse_bond_ratio || (!converged && ratio < 0.3);
+    // Collapse: a crushed bond, an unconverged step with a bond below 0.3, or a second
+    // stalled step in a row (the relaxation finds no equilibrium any more).
+    consecutive_stalls = stalled ? consecutive_stalls + 1 : 0;
+    const bool collapsed = inverted || ratio < o.collapse_bond_ratio || (!converged && ratio < 0.3) ||
+                           consecutive_stalls >= 2;
     const LpsEnergies energies = kernel.Energies(y, o.threads);
     double penalty_energy = 0.0;
     AddPlatePenalty(plates, g, y, penalty, force, &penalty_energy);
@@ -295,7 +348,11 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     for (int a = 0; a < kPlates; ++a)
       if (plates.present[a])
         step_work += 0.5 * (force_prev[a] + reaction[a]) * o.loading.rate[a] * travel_per_step;
-    const double step_dissipation = collapsed ? energies.dissipation_J : kernel.CommitPlastic(y, o.threads);
+    // Plastic state is committed only at converged steps (DESIGN 3.3); an unconverged or
+    // collapsed step reports its trial dissipation without committing it, so that the next
+    // commit (from the last committed state) counts that increment once.
+    const bool commit = converged && !collapsed;
+    const double step_dissipation = commit ? kernel.CommitPlastic(y, o.threads) : 0.0;
     work += step_work;
     dissipation += step_dissipation;
     force_prev = reaction;
@@ -320,7 +377,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     out.strain.push_back(o.loading.max_rate() * travel_per_step * s / R);
     // Node-node repulsion is internal to the grain: it counts as strain energy.
     out.strain_energy_J.push_back(energies.strain_J + energies.repulsion_J);
-    out.plastic_dissipation_J.push_back(dissipation);
+    out.plastic_dissipation_J.push_back(commit ? dissipation : dissipation + energies.dissipation_J);
     out.contact_energy_J.push_back(penalty_energy);
     out.external_work_J.push_back(work);
     out.iterations.push_back(it);
@@ -343,7 +400,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       ++out.unconverged_steps;
       std::ostringstream m;
       m << "step " << s << " (strain " << out.strain.back() << ") did not converge in " << it
-        << " iterations: residual " << residual << " > tolerance " << o.tolerance;
+        << " iterations" << (stalled ? " (stalled)" : "") << ": residual " << residual << " > tolerance " << o.tolerance;
       say("warning", m.str());
     }
     if (collapsed) {
@@ -356,7 +413,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       out.collapsed_at_strain = last_valid;
       std::ostringstream m;
       m << "grain collapsed at step " << s << " (strain " << out.strain.back()
-        << "): smallest bond ratio " << ratio << (converged ? "" : ", relaxation stalled")
+        << "): smallest bond ratio " << ratio << (converged ? "" : stalled ? ", relaxation stalled" : ", unconverged")
         << "; the case ends at strain " << last_valid;
       say("warning", m.str());
       break;

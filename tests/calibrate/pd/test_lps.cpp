@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <tuple>
 
 #include "mpdem/calibrate/pd/lps.h"
@@ -152,7 +153,7 @@ TEST_P(LpsInfluence, SimpleShearGivesClassicalEnergy) {
           for (int r = 0; r < 3; ++r)
             for (int c = 0; c < 3; ++c) e += xi[r] * grad[3 * r + c] * xi[c];
           e /= b.grain.bond_length_m[k];
-          s += b.grain.bond_weight[k] * e * e;
+          s += b.grain.BondWeight(k) * e * e;
         }
         const double lattice = 7.5 * kMu / b.grain.weighted_volume[n] * s;
         EXPECT_NEAR(w[n] / lattice, 1.0, 5 * gamma) << "lattice sum, diagonal " << diagonal << ", node " << n;
@@ -171,7 +172,7 @@ std::array<double, 9> Stress(const Grain& g, const LpsKernel& kernel, const std:
   for (std::int64_t b = g.offset[n]; b < g.offset[n + 1]; ++b) {
     const int j = g.neighbor[b];
     const double len = g.bond_length_m[b];
-    const double taper_v = g.bond_weight[b] / g.Omega(len);
+    const double taper_v = g.Taper(len) * g.volume_m3[j];
     double xi[3];
     for (int c = 0; c < 3; ++c) xi[c] = g.position_m[3 * j + c] - g.position_m[3 * n + c];
     for (int r = 0; r < 3; ++r)
@@ -221,6 +222,76 @@ TEST(LpsPlasticity, BeyondYieldInteriorNodesSitOnTheYieldSurface) {
     kernel.ComputeForce(y, f, 1);
     for (int n : b.interior) EXPECT_NEAR(VonMises(Stress(b.grain, kernel, y, n)) / yield, 1.0, 0.03);
     EXPECT_GT(kernel.Energies(b.grain.position_m, 1).strain_J, 0.0);
+  }
+}
+
+// Memory contract of issue 3 for the force evaluation: at most 24 bytes per bond (elastic).
+TEST(LpsKernel, ElasticForceEvaluationStaysWithin24BytesPerBond) {
+  GrainOptions o;
+  o.node_set = NodeSet::kCubic;
+  o.nodes_across = 8;
+  o.influence = Influence::kInverseLength;
+  const Grain g = BuildGrain(o);
+  LpsKernel kernel(g, Material());
+  EXPECT_LE(kernel.bytes_per_bond(), 24);
+}
+
+// The one-pass plastic return expands the trial norm in sums over bonds; it must equal the
+// direct sum_j omega w (e^d - e^dp)^2 to rounding, also with a committed plastic state.
+TEST(LpsPlasticity, ExpandedTrialNormMatchesTheDirectSum) {
+  for (const Influence infl : {Influence::kOne, Influence::kInverseLength}) {
+    GrainOptions o;
+    o.nodes_across = 10;
+    o.influence = infl;
+    o.partial_volume = true;
+    o.lattice_perturbation = 0.1;
+    const Grain g = BuildGrain(o);
+    LpsKernel kernel(g, Material(190e6));
+    std::vector<double> y(g.position_m), f(y.size());
+    for (std::size_t k = 0; k < y.size(); ++k) y[k] *= 1.0 - 0.02 * std::sin(5e3 * y[k] + static_cast<double>(k % 3));
+    kernel.ComputeForce(y, f, 1);
+    kernel.CommitPlastic(y, 1);
+    for (std::size_t k = 0; k < y.size(); ++k) y[k] += 2e-6 * std::cos(2e4 * y[k]);
+    kernel.ComputeForce(y, f, 1);
+    const auto& edp = kernel.plastic_extension();
+    int yielded = 0;
+    for (int i = 0; i < g.nodes; ++i) {
+      const double th3 = kernel.theta()[i] / 3.0;
+      double norm2 = 0.0;
+      for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+        const int j = g.neighbor[b];
+        double r2 = 0.0;
+        for (int c = 0; c < 3; ++c) r2 += (y[3 * j + c] - y[3 * i + c]) * (y[3 * j + c] - y[3 * i + c]);
+        const double len = g.bond_length_m[b];
+        const double ed = std::sqrt(r2) - len - th3 * len - edp[b];
+        norm2 += g.Omega(len) * g.BondWeight(b) * ed * ed;
+      }
+      // Deviatoric force state of the kernel, t^d = t - (3k theta/m) omega |xi|, and its state
+      // norm |t^d|^2 = sum (t^d)^2 taper V_j, which the return sets to min(trial, sqrt(2 psi0)).
+      const auto t = kernel.ForceState(i, y);
+      double td2 = 0.0;
+      for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+        const double len = g.bond_length_m[b];
+        const double tvol = 3.0 * kK * kernel.theta()[i] / g.weighted_volume[i] * g.Omega(len) * len;
+        const double td = t[b - g.offset[i]] - tvol;
+        td2 += td * td * g.Taper(len) * g.volume_m3[g.neighbor[b]];
+      }
+      const double alpha = 15.0 * kMu / g.weighted_volume[i];
+      const double trial = alpha * std::sqrt(norm2);
+      double m2 = 0.0;
+      for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+        const double len = g.bond_length_m[b];
+        m2 += g.Omega(len) * g.BondWeight(b) * len * len;
+      }
+      const double limit = std::sqrt(5.0 * 190e6 * 190e6 * m2) / g.weighted_volume[i];  // sqrt(2 psi0)
+      // Elastic nodes carry the trial state, yielded ones sit on the yield surface.
+      const double expected = std::min(trial, limit);
+      EXPECT_NEAR(std::sqrt(td2), expected, 1e-9 * limit) << ToString(infl) << " node " << i;
+      if (trial > limit) ++yielded;
+    }
+    std::printf("[ expanded norm %s ] %d of %d nodes yielded\n", ToString(infl).c_str(), yielded, g.nodes);
+    EXPECT_GT(yielded, 10) << ToString(infl);
+    EXPECT_LT(yielded, g.nodes) << ToString(infl);
   }
 }
 

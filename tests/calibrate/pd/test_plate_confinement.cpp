@@ -90,6 +90,31 @@ TEST(PlateConfinement, TenTimesStifferPenaltyChangesForcesByUnderTwoPercent) {
   EXPECT_LT(b.max_penetration_m, a.max_penetration_m);
 }
 
+// The relaxation mass is a solver detail: carrying the penalty mass along the plate normals
+// (default) or isotropically must give the same converged plate forces (to the tolerance).
+TEST(PlateConfinement, ContactMassAlongNormalsDoesNotChangeTheAnswer) {
+  const Grain g = SmallGrain();
+  auto along = Options("ratio:0.5", 0.04, 4), iso = along;
+  iso.anisotropic_contact_mass = false;
+  const auto a = RunPlateConfinement(g, Material(190e6), along);
+  const auto b = RunPlateConfinement(g, Material(190e6), iso);
+  ASSERT_EQ(a.steps, b.steps);
+  EXPECT_EQ(a.unconverged_steps, 0);
+  EXPECT_EQ(b.unconverged_steps, 0);
+  double worst = 0.0;
+  long ia = 0, ib = 0;
+  for (int k = 0; k < a.steps; ++k) {
+    ia += a.iterations[k];
+    ib += b.iterations[k];
+    for (int p = 0; p < kPlates; ++p) {
+      const double fa = a.plate_force_N[k * kPlates + p], fb = b.plate_force_N[k * kPlates + p];
+      if (fb > 0.1 * b.max_force_N) worst = std::max(worst, std::abs(fa - fb) / fb);
+    }
+  }
+  std::printf("[ contact mass ] along normals %ld iterations, isotropic %ld; largest force change %.2e\n", ia, ib, worst);
+  EXPECT_LT(worst, 2e-3);
+}
+
 TEST(PlateConfinement, TriaxialCubicForcesShareTheLatticeSymmetry) {
   const Grain g = SmallGrain(NodeSet::kCubic, 10);  // n = 8: steps 4-5 do not converge
   const auto r = RunPlateConfinement(g, Material(), Options("triaxial", 0.06, 6));

@@ -7,6 +7,7 @@
 // are CSR arrays with neighbours sorted by index, so every loop over them has a fixed order.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -43,6 +44,7 @@ struct Grain {
   double horizon_m = 0.0;        // delta
   double surface_radius_m = 0.0; // R for shells (first contact of a plate), 0 when not defined
   Influence influence = Influence::kOne;
+  bool partial_volume = false;   // taper V_j near the horizon (see Taper)
   int nodes = 0;
   std::vector<double> position_m;  // [3n] reference positions, interleaved (gathered per bond)
   std::vector<double> volume_m3;   // [n]
@@ -50,12 +52,23 @@ struct Grain {
   std::vector<std::int64_t> offset;     // [n + 1]
   std::vector<std::int32_t> neighbor;   // [bonds]
   std::vector<double> bond_length_m;    // [bonds] |xi|
-  std::vector<double> bond_weight;      // [bonds] omega(|xi|) * taper * V_j  (m^3 or m^2)
   std::vector<double> weighted_volume;  // [n] m_i = sum_j omega |xi|^2 taper V_j
+  // The bond weight omega(|xi|) taper(|xi|) V_j is not stored: it follows from |xi| and the
+  // node volume, which keeps the force evaluation at 20 bytes per bond (issue 3).
 
   std::int64_t bonds() const { return static_cast<std::int64_t>(neighbor.size()); }
   double Omega(double length_m) const {
     return influence == Influence::kOne ? 1.0 : 1.0 / length_m;
+  }
+  // Partial-volume factor (DESIGN 3.1): (delta + h/2 - |xi|)/h for |xi| > delta - h/2, else 1.
+  double Taper(double length_m) const {
+    if (!partial_volume || length_m <= horizon_m - 0.5 * spacing_m) return 1.0;
+    return std::clamp((horizon_m + 0.5 * spacing_m - length_m) / spacing_m, 0.0, 1.0);
+  }
+  // omega(|xi|) * taper * V_j (m^3 for omega = 1, m^2 for 1/|xi|) of bond b.
+  double BondWeight(std::int64_t b) const {
+    const double len = bond_length_m[b];
+    return Omega(len) * Taper(len) * volume_m3[neighbor[b]];
   }
 };
 

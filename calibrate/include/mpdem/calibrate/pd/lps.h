@@ -17,7 +17,14 @@
 //   t_ij + t_ji = omega [(A_i + A_j)|xi| + (B_i + B_j) e - B_i e^dp_ij - B_j e^dp_ji],
 //   A_i = 3k theta_i/m_i - s_i alpha_i theta_i/3,   B_i = s_i alpha_i,
 // evaluated in gather form: pass 1 theta (and s), pass 2 each node sums its own bonds, so the
-// result is bitwise identical for any thread count.
+// result is bitwise identical for any thread count. Pass 1 stores |Y| per bond for pass 2 (one
+// square root per bond and evaluation) and also yields the trial norm, expanded in sums over
+// e' = e - e^dp so that no third pass is needed:
+//   sum omega w (e' - theta|xi|/3)^2 = S1 - 2 (theta/3) S2 + (theta/3)^2 S3,
+//   S1 = sum omega w e'^2, S2 = sum omega w e'|xi|, S3 = sum omega w |xi|^2.
+// Bond weights omega taper V_j are recomputed from |xi| and V_j (Grain::BondWeight); the loops
+// are instantiated per influence function, taper, plasticity and fracture, so they carry no
+// per-bond branch on the model.
 // Repulsion (EMU / LAMMPS peri): pairs closer than d_ij = min(0.9|xi0|, 1.35 h), bonded or not,
 // push apart with force density c_S (d_ij - r)/delta V_j, c_S = 270 k/(pi delta^4).
 #pragma once
@@ -83,11 +90,17 @@ class LpsKernel {
   std::int64_t bytes_per_bond() const;
 
  private:
+  // Calls f.template operator()<kInverse, kTaper, kPlastic, kFracture>() for this model.
+  template <class F>
+  void Dispatch(F&& f) const;
+  // Pass 1: |Y| per bond, theta_i, and A_i, B_i (with the plastic return when plastic).
   void ThetaPass(const double* y, int threads);
-  void ReturnPass(const double* y, int threads);  // plastic s_i, A_i, B_i
-  void ElasticCoefficients();
-  template <bool kPlastic, bool kFracture>
-  void ForcePass(const double* y, double* force, int threads) const;  // pass 2, gather form
+  template <bool kInverse, bool kTaper, bool kPlastic, bool kFracture>
+  void ThetaPassT(const double* y, int threads);
+  // Pass 2, gather form: force density from the |Y| of pass 1.
+  template <bool kInverse, bool kTaper, bool kPlastic, bool kFracture>
+  void ForcePassT(const double* y, double* force, int threads) const;
+  void RefreshReversePlastic(int threads);  // edp_reverse_[b] = e^dp of the bond j->i
 
   const Grain& grain_;
   LpsMaterial material_;
@@ -97,8 +110,9 @@ class LpsKernel {
   std::vector<double> ab_;     // [2n] A_i, B_i interleaved (gathered together)
   std::vector<double> alpha_;  // [n] 15 mu / m_i
   std::vector<double> psi0_;   // [n]
-  std::vector<double> edp_;    // [bonds] committed e^dp (plastic only)
-  std::vector<std::int32_t> reverse_;  // [bonds] index of bond j->i (plastic only)
+  std::vector<double> deformed_length_m_;  // [bonds] |Y| at the last pass 1
+  std::vector<double> edp_;          // [bonds] committed e^dp (plastic only)
+  std::vector<double> edp_reverse_;  // [bonds] committed e^dp of the bond j->i, so pass 2 reads it in order
   std::vector<std::uint8_t> broken_;   // [bonds] (fracture only)
   // Non-bonded repulsion pairs (CSR, both directions).
   std::vector<std::int64_t> pair_offset_;

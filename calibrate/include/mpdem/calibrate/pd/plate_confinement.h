@@ -7,7 +7,10 @@
 // solved by adaptive dynamic relaxation (Kilic & Madenci, Theor. Appl. Fract. Mech. 53:194,
 // 2010) from a predictor; the grain's rigid translation and rotation are removed from every
 // iteration's acceleration, weighted by the relaxation masses (DESIGN 3.4):
-//   a = G f - G Q (Q^T G Q)^-1 Q^T G f,  G = diag(1/(Lambda_i V_i)), Q the six rigid modes.
+//   a = G f - G Q (Q^T G Q)^-1 Q^T G f,  G = blockdiag(Lambda_i^-1 / V_i), Q the six rigid modes.
+// A step whose residual stops falling (no halving in 2000 iterations) while far from the
+// tolerance or with crushed bonds ends early as unconverged ("stalled"); two stalled steps in a
+// row, a crushed bond, or an unconverged step with bonds below 0.3 of their length is collapse.
 #pragma once
 
 #include <array>
@@ -33,6 +36,10 @@ struct PlateRunOptions {
   // changes the plate forces by < 2%.
   double contact_stiffness_factor = 1000.0;
   double mass_safety = 1.0;          // Lambda = safety * Gershgorin bound / 4
+  // Penalty part of the relaxation mass only along the plate normals (Lambda_i = m_i I +
+  // m_w sum_a n_a n_a^T) instead of isotropic: the penalty is ~100x the bond stiffness, and an
+  // isotropic mass made the surface nodes crawl tangentially.
+  bool anisotropic_contact_mass = true;
   bool remove_rigid_modes = true;
   double collapse_bond_ratio = 0.1;  // a bond shorter than this (projected) marks collapse
   int threads = 1;
