@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <iostream>
 
+#include "mpdem/engine/bench_args.h"
 #include "engine_stages.h"
 #include "mpdem/engine/cli.h"
 #include "mpdem/engine/error.h"
@@ -130,13 +131,7 @@ int RunMpiEngineBench(const std::vector<std::string>& args, std::ostream& out) {
   app.add_option("--cpu-seconds", cpu_seconds, "CPU time of one CPU-bound task")
       ->check(CLI::Range(0.01, 600.0));
   app.add_flag("--json", json, "print one JSON object");
-  std::vector<std::string> rev(args.rbegin(), args.rend());
-  try {
-    app.parse(rev);
-  } catch (const CLI::ParseError& e) {
-    std::cerr << "mpdem bench engine --executor mpi: " << e.what() << "\n";
-    return e.get_exit_code() == 0 ? 0 : 2;
-  }
+  if (const auto status = ParseBenchArgs(app, args, out)) return *status;
 
   Registry registry;
   BenchRegistry unused;
