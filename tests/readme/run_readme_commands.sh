@@ -5,7 +5,8 @@
 # the only ones:
 #   - `make test` is not run from inside the test suite (it IS the suite; .ci/run runs it);
 #   - `make run` runs the same Makefile target with PIPELINE=pipelines/smoke.json (the default
-#     pipeline takes ~20 minutes; the smoke pipeline is the same chain at tiny sizes).
+#     pipeline takes ~6 minutes cold; the smoke pipeline is the same chain at tiny sizes).
+#   Other make targets (`make bench`) run as they are, from the source tree, on the build under test.
 # `build/bin/mpdem` is the executable under test. A command that should fail is written
 # `! command` in the README (bash negation), so its failure is checked too.
 set -euo pipefail
@@ -29,6 +30,7 @@ while IFS= read -r line; do
   case "$cmd" in
     "make test"*) echo "readme: skip (this suite): $cmd"; continue ;;
     "make run"*) cmd="make -C $src run BUILD=$build PIPELINE=$work/pipelines/smoke.json REPORT_DIR=$work/out/smoke" ;;
+    "make "*) cmd="make -C $src ${cmd#make } BUILD=$build" ;;  # other targets as they are, on the build under test
   esac
   n=$((n + 1))
   echo "readme[$n]: $cmd"

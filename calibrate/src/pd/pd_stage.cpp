@@ -75,7 +75,7 @@ class PlateConfinementStage final : public engine::StageKind {
     return "Peridynamic single grain (linear peridynamic solid, Mitchell plasticity, optional "
            "critical-stretch fracture) squeezed quasi-statically by up to 12 rigid frictionless "
            "plates along the dodecahedron face normals; adaptive dynamic relaxation per load step, "
-           "kinematic plate contact, rigid-mode removal. Writes plate force vs distance per plate "
+           "stiff-penalty plate contact (1000 x c_S h^3/delta), rigid-mode removal. Writes plate force vs distance per plate "
            "(PlateCurves schema), energies, solver statistics and the final nodes.";
   }
   std::vector<ParamSpec> params() const override {
