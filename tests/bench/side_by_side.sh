@@ -47,8 +47,8 @@ for np in 1 2; do
 import json, re, sys
 log, steps, ranks = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 text = open(log).read()
-loop = float(re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for %d steps with (\d+) atoms" % steps, text)[-1][0])
-atoms = int(re.findall(r"Loop time of [0-9.eE+-]+ on \d+ procs for %d steps with (\d+) atoms" % steps, text)[-1])
+loop, atoms = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for %d steps with (\d+) atoms" % steps, text)[-1]
+loop, atoms = float(loop), int(atoms)
 print(json.dumps({"kernel": "pd", "peer": "lammps peri/lps", "ranks": ranks, "nodes": atoms,
                   "ns_per_node_step": loop * 1e9 / (atoms * steps)}))
 PY

@@ -66,14 +66,18 @@ Packing RandomLoosePacking(int grains, double radius_m, double polydispersity, d
   std::vector<int> start(static_cast<std::size_t>(nxy) * nxy * nz + 1), order(grains),
       cell_of(grains);
   std::vector<double> dx(grains), dy(grains), dz(grains);
+  // Cell of grain i, in z layers, then y rows, then x.
+  auto cell_index = [&](int i) {
+    const int cx = std::clamp(static_cast<int>((x[i] + die_radius_m) / sxy), 0, nxy - 1);
+    const int cy = std::clamp(static_cast<int>((y[i] + die_radius_m) / sxy), 0, nxy - 1);
+    const int cz = std::clamp(static_cast<int>(z[i] / sz), 0, nz - 1);
+    return (cz * nxy + cy) * nxy + cx;
+  };
   double max_overlap = 0.0;
   for (int iteration = 0; iteration < 5000; ++iteration) {
     std::fill(start.begin(), start.end(), 0);
     for (int i = 0; i < grains; ++i) {
-      const int cx = std::clamp(static_cast<int>((x[i] + die_radius_m) / sxy), 0, nxy - 1);
-      const int cy = std::clamp(static_cast<int>((y[i] + die_radius_m) / sxy), 0, nxy - 1);
-      const int cz = std::clamp(static_cast<int>(z[i] / sz), 0, nz - 1);
-      cell_of[i] = (cz * nxy + cy) * nxy + cx;
+      cell_of[i] = cell_index(i);
       ++start[cell_of[i] + 1];
     }
     for (std::size_t c = 1; c < start.size(); ++c) start[c] += start[c - 1];
@@ -128,16 +132,10 @@ Packing RandomLoosePacking(int grains, double radius_m, double polydispersity, d
   packing.max_overlap_strain = max_overlap;
   // Grains in cell order (z layers, then y rows, then x): neighbours in space are near in
   // memory, which the DEM kernel's gathers need (random order made them cache misses).
-  std::vector<std::int64_t> key(grains);
-  for (int i = 0; i < grains; ++i) {
-    const int cx = std::clamp(static_cast<int>((x[i] + die_radius_m) / sxy), 0, nxy - 1);
-    const int cy = std::clamp(static_cast<int>((y[i] + die_radius_m) / sxy), 0, nxy - 1);
-    const int cz = std::clamp(static_cast<int>(z[i] / sz), 0, nz - 1);
-    key[i] = (static_cast<std::int64_t>(cz) * nxy + cy) * nxy + cx;
-  }
+  for (int i = 0; i < grains; ++i) cell_of[i] = cell_index(i);
   std::vector<int> sorted(grains);
   for (int i = 0; i < grains; ++i) sorted[i] = i;
-  std::stable_sort(sorted.begin(), sorted.end(), [&](int a, int b) { return key[a] < key[b]; });
+  std::stable_sort(sorted.begin(), sorted.end(), [&](int a, int b) { return cell_of[a] < cell_of[b]; });
   auto permute = [&](std::vector<double>& v) {
     std::vector<double> out(v.size());
     for (int i = 0; i < grains; ++i) out[i] = v[sorted[i]];

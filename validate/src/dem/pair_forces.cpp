@@ -194,17 +194,6 @@ __attribute__((target("avx512f"))) double PairStrainsAvx512(
     double* slot){MPDEM_PAIR_STRAINS_BODY}
 #endif
 
-PairStrainsFn SelectStrains() {
-#if defined(__x86_64__) && defined(__GNUC__)
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f")) return PairStrainsAvx512;
-  if (__builtin_cpu_supports("avx2")) return PairStrainsAvx2;
-#endif
-  return PairStrainsBaseline;
-}
-
-const PairStrainsFn kPairStrains = SelectStrains();
-
 using PairForcesFn = void (*)(const PairConstants&, const PairGrains&, const std::uint32_t*,
                               const std::uint32_t*, std::uint32_t, std::uint32_t, const PairSlots&);
 
@@ -228,17 +217,7 @@ __attribute__((target("avx512f"))) void PairForcesAvx512(
     const PairSlots& slots){MPDEM_PAIR_FORCES_BODY}
 #endif
 
-PairForcesFn Select() {
-#if defined(__x86_64__) && defined(__GNUC__)
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f")) return PairForcesAvx512;
-  if (__builtin_cpu_supports("avx2")) return PairForcesAvx2;
-#endif
-  return PairForcesBaseline;
-}
-
-const PairForcesFn kPairForces = Select();
-
+// The clones this CPU can run: 1 baseline, 2 + AVX2, 3 + AVX-512 (checked once, at start-up).
 int Available() {
 #if defined(__x86_64__) && defined(__GNUC__)
   __builtin_cpu_init();
@@ -248,6 +227,27 @@ int Available() {
   return 1;
 }
 
+// Variant 0 baseline, 1 AVX2, 2 AVX-512.
+PairStrainsFn StrainsClone(int variant) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (variant == 2) return PairStrainsAvx512;
+  if (variant == 1) return PairStrainsAvx2;
+#endif
+  return PairStrainsBaseline;
+}
+
+PairForcesFn ForcesClone(int variant) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (variant == 2) return PairForcesAvx512;
+  if (variant == 1) return PairForcesAvx2;
+#endif
+  return PairForcesBaseline;
+}
+
+const int kBestVariant = Available() - 1;
+const PairStrainsFn kPairStrains = StrainsClone(kBestVariant);
+const PairForcesFn kPairForces = ForcesClone(kBestVariant);
+
 }  // namespace
 
 int AvailablePairVariants() { return Available(); }
@@ -255,23 +255,14 @@ int AvailablePairVariants() { return Available(); }
 double PairStrainsVariant(int variant, const PairGrains& grains, double unloading_stiffness_ratio,
                           const std::uint32_t* lower, const std::uint32_t* upper,
                           std::uint32_t begin, std::uint32_t end, float* strain_max, double* slot) {
-  PairStrainsFn f = PairStrainsBaseline;
-#if defined(__x86_64__) && defined(__GNUC__)
-  if (variant == 1) f = PairStrainsAvx2;
-  if (variant == 2) f = PairStrainsAvx512;
-#endif
-  return f(grains, unloading_stiffness_ratio, lower, upper, begin, end, strain_max, slot);
+  return StrainsClone(variant)(grains, unloading_stiffness_ratio, lower, upper, begin, end,
+                               strain_max, slot);
 }
 
 void PairForcesVariant(int variant, const PairConstants& constants, const PairGrains& grains,
                        const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
                        std::uint32_t end, const PairSlots& slots) {
-  PairForcesFn f = PairForcesBaseline;
-#if defined(__x86_64__) && defined(__GNUC__)
-  if (variant == 1) f = PairForcesAvx2;
-  if (variant == 2) f = PairForcesAvx512;
-#endif
-  f(constants, grains, lower, upper, begin, end, slots);
+  ForcesClone(variant)(constants, grains, lower, upper, begin, end, slots);
 }
 
 double PairStrains(const PairGrains& grains, double unloading_stiffness_ratio,

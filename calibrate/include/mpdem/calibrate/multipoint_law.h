@@ -181,25 +181,23 @@ inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& gr
   return ComputeGrainState<T, S>(law, grain, strain, n, nullptr, ScalarPow{});
 }
 
-// Pass 2: the multipoint force on one contact of the grain (N, positive in compression),
-// without the Hertz term.
-template <typename T, typename S>
-inline T ContactForce(const Parameters<T>& law, Variant variant, const GrainState<T>& state,
-                      const S& strain) {
-  const T eta = Eta(T(strain), law.beta, state.theta);
-  T shape = PowPositive(eta, law.p);
-  if (variant == Variant::kVariational && strain > S(0)) shape += law.beta * state.sum_eta_p;
-  return state.pressure * shape;
-}
-
-// ContactForce with eta^p of the contact precomputed by ComputeGrainState (eta_p_out): the
-// same number without a second pow.
+// Pass 2 with eta^p of the contact precomputed by ComputeGrainState (eta_p_out), so that a DEM
+// does not call pow again.
 template <typename T, typename S>
 inline T ContactForceFromEtaP(const Parameters<T>& law, Variant variant, const GrainState<T>& state,
                               const S& strain, const T& eta_p) {
   T shape = eta_p;
   if (variant == Variant::kVariational && strain > S(0)) shape += law.beta * state.sum_eta_p;
   return state.pressure * shape;
+}
+
+// Pass 2: the multipoint force on one contact of the grain (N, positive in compression),
+// without the Hertz term.
+template <typename T, typename S>
+inline T ContactForce(const Parameters<T>& law, Variant variant, const GrainState<T>& state,
+                      const S& strain) {
+  return ContactForceFromEtaP(law, variant, state, strain,
+                              PowPositive(Eta(T(strain), law.beta, state.theta), law.p));
 }
 
 // Hertz pair term (N) at contact strain eps; zero for eps <= 0.
