@@ -1,12 +1,18 @@
 // Slow (ctest -L slow): the resolution study of data/pd/convergence.md. Runs every default
 // loading case at nodes_across 12, 16, 20, 24 with the default material (plastic) and prints
 // the table; the plate force at eps 0.1 and 0.2 must change by < 5% between the two finest.
-// MPDEM_PD_CONVERGENCE_N="12 16 20 24" overrides the resolutions.
+// Environment overrides, so that one process can run one row (the study runs rows in parallel):
+//   MPDEM_PD_CONVERGENCE_N="12 16 20 24"   resolutions (nodes_across)
+//   MPDEM_PD_CONVERGENCE_CASES="triaxial"  loading cases
+//   MPDEM_PD_DELTA_OVER_R=0.3              fixed horizon delta/R (horizon_factor = 0.3 n / 2)
+//                                          instead of the default horizon_factor 3 (delta = 3h)
+//   MPDEM_PD_THREADS=1                     threads per run (default 2)
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <chrono>
 #include <sstream>
 
 #include "mpdem/calibrate/pd/plate_confinement.h"
@@ -17,11 +23,17 @@ namespace {
 constexpr double kE = 5e9, kNu = 0.4;
 
 // Mean force of the rate-1 plates 0 and 6 at strain eps, linear between steps; NaN if the
-// case did not reach it with valid steps.
-double ForceAt(const PlateRunResult& r, double eps) {
+// case did not reach it before collapse. Steps that are valid, or unconverged but before any
+// collapse (residual above the tolerance after max_iterations), are used; *worst_residual
+// receives the largest residual of the steps up to eps, so an unconverged step shows in the
+// table instead of hiding the row.
+double ForceAt(const PlateRunResult& r, double eps, double* worst_residual) {
   double prev_e = 0.0, prev_f = 0.0;
+  *worst_residual = 0.0;
   for (int k = 0; k < r.steps; ++k) {
-    if (!r.valid[k]) return NAN;
+    const bool before_collapse = !r.collapsed_at_strain || r.strain[k] <= *r.collapsed_at_strain + 1e-12;
+    if (!(r.valid[k] || before_collapse)) return NAN;
+    *worst_residual = std::max(*worst_residual, r.residual[k]);
     const double f = 0.5 * (r.plate_force_N[k * kPlates] + r.plate_force_N[k * kPlates + 6]);
     if (r.strain[k] >= eps - 1e-12) return prev_f + (f - prev_f) * (eps - prev_e) / (r.strain[k] - prev_e);
     prev_e = r.strain[k];
@@ -37,32 +49,46 @@ TEST(PdConvergence, PlateForceConvergesWithNodesAcross) {
     std::istringstream in(env);
     for (int n; in >> n;) ns.push_back(n);
   }
-  const std::vector<std::string> cases = {"uniaxial", "ratio:0", "ratio:0.25", "ratio:0.5", "triaxial"};
+  std::vector<std::string> cases = {"uniaxial", "ratio:0", "ratio:0.25", "ratio:0.5", "triaxial"};
+  if (const char* env = std::getenv("MPDEM_PD_CONVERGENCE_CASES")) {
+    cases.clear();
+    std::istringstream in(env);
+    for (std::string c; in >> c;) cases.push_back(c);
+  }
+  const char* delta_env = std::getenv("MPDEM_PD_DELTA_OVER_R");
+  const double delta_over_r = delta_env ? std::atof(delta_env) : 0.0;
+  const char* threads_env = std::getenv("MPDEM_PD_THREADS");
+  const int threads = threads_env ? std::atoi(threads_env) : 2;
   LpsMaterial m;
   m.bulk_modulus_Pa = kE / (3 * (1 - 2 * kNu));
   m.shear_modulus_Pa = kE / (2 * (1 + kNu));
   m.yield_stress_Pa = 190e6;
-  std::printf("| case | n | nodes | F(0.1) N | F(0.2) N | change 0.1 | change 0.2 | spread(0.1) | valid to | iterations | energy error |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("| case | n | hf | nodes | bonds | F(0.1) N | F(0.2) N | change 0.1 | change 0.2 | spread(0.1) | valid to | "
+              "unconv. | worst residual to 0.1 / 0.2 | iterations | energy error | wall s |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& c : cases) {
     double prev1 = NAN, prev2 = NAN, last_change1 = NAN, last_change2 = NAN;
     for (const int n : ns) {
       GrainOptions go;
       go.nodes_across = n;
+      if (delta_over_r > 0) go.horizon_factor = delta_over_r * n / 2.0;
       const Grain g = BuildGrain(go);
       PlateRunOptions o;
       o.loading = ParseLoadingCase(c);
       o.max_strain = 0.3;
       o.steps = 40;
-      o.threads = 2;
+      o.threads = threads;
+      const auto t0 = std::chrono::steady_clock::now();
       const auto r = RunPlateConfinement(g, m, o);
-      const double f1 = ForceAt(r, 0.1), f2 = ForceAt(r, 0.2);
-      // Spread of the 10 lateral (or all 12) plates at eps 0.1: (max - min)/mean.
+      const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      double residual1 = 0.0, residual2 = 0.0;
+      const double f1 = ForceAt(r, 0.1, &residual1), f2 = ForceAt(r, 0.2, &residual2);
+      // Spread of the plates at the largest rate (rate 1) at eps 0.1: (max - min)/mean.
       double lo = 1e300, hi = 0, sum = 0;
       int cnt = 0;
       const int k = static_cast<int>(std::lround(0.1 / 0.3 * 40)) - 1;
       for (int a = 0; a < kPlates; ++a)
-        if (o.loading.present[a] && o.loading.rate[a] > 0 && k < r.steps) {
+        if (o.loading.present[a] && o.loading.rate[a] == 1.0 && k < r.steps) {
           const double f = r.plate_force_N[k * kPlates + a];
           lo = std::min(lo, f);
           hi = std::max(hi, f);
@@ -76,9 +102,11 @@ TEST(PdConvergence, PlateForceConvergesWithNodesAcross) {
       double valid_to = 0;
       for (int s = 0; s < r.steps; ++s)
         if (r.valid[s]) valid_to = r.strain[s];
-      std::printf("| %s | %d | %d | %.2f | %.2f | %+.1f%% | %+.1f%% | %.3f | %.3f | %ld | %.2e |\n", c.c_str(), n,
-                  g.nodes, f1, f2, 100 * last_change1, 100 * last_change2, cnt ? (hi - lo) / (sum / cnt) : 0.0,
-                  valid_to, iters, r.energy_balance_error);
+      std::printf("| %s | %d | %.2f | %d | %ld | %.2f | %.2f | %+.1f%% | %+.1f%% | %.3f | %.3f | %d | %.1e / %.1e | %ld | %.2e | %.0f |\n",
+                  c.c_str(), n, go.horizon_factor, g.nodes, static_cast<long>(g.bonds()), f1, f2, 100 * last_change1,
+                  100 * last_change2, cnt ? (hi - lo) / (sum / cnt) : 0.0, valid_to, r.unconverged_steps, residual1,
+                  std::isnan(f2) ? 0.0 : residual2, iters,
+                  r.energy_balance_error, wall_s);
       std::fflush(stdout);
       prev1 = f1;
       prev2 = f2;

@@ -1,4 +1,4 @@
-// VectorPow: positive entries packed into SIMD lanes, libmvec pow, scattered back.
+// VectorPow: libmvec SIMD pow over the array in place, non-positive lanes masked out.
 #include "mpdem/validate/vector_pow.h"
 
 #include <cmath>
@@ -30,16 +30,34 @@ Backend Detect() {
 const Backend kBackend = Detect();
 
 #ifdef MPDEM_VECTOR_POW
-// Lanes past the packed values hold 1 (1^p = 1, discarded).
-__attribute__((target("avx512f"))) void Pow8(double* v, int count, double p) {
-  const __m512d pv = _mm512_set1_pd(p);
-  for (int k = 0; k < count; k += 8)
-    _mm512_storeu_pd(v + k, _ZGVeN8vv_pow(_mm512_loadu_pd(v + k), pv));
+// In place, a vector at a time: lanes with x <= 0 (and the lanes past n) go into pow as 1 and
+// keep their x, so every positive entry gets exactly the lane-wise libmvec result (no packing).
+__attribute__((target("avx512f"))) void Pow8(double* x, int n, double p) {
+  const __m512d pv = _mm512_set1_pd(p), one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd();
+  for (int k = 0; k < n; k += 8) {
+    const __mmask8 in = n - k >= 8 ? __mmask8(0xFF) : __mmask8((1u << (n - k)) - 1u);
+    const __m512d v = _mm512_maskz_loadu_pd(in, x + k);
+    const __mmask8 positive = _mm512_cmp_pd_mask(v, zero, _CMP_GT_OQ);
+    const __m512d y = _ZGVeN8vv_pow(_mm512_mask_blend_pd(positive, one, v), pv);
+    _mm512_mask_storeu_pd(x + k, positive, y);
+  }
 }
-__attribute__((target("avx2"))) void Pow4(double* v, int count, double p) {
-  const __m256d pv = _mm256_set1_pd(p);
-  for (int k = 0; k < count; k += 4)
-    _mm256_storeu_pd(v + k, _ZGVdN4vv_pow(_mm256_loadu_pd(v + k), pv));
+__attribute__((target("avx2"))) void Pow4(double* x, int n, double p) {
+  const __m256d pv = _mm256_set1_pd(p), one = _mm256_set1_pd(1.0), zero = _mm256_setzero_pd();
+  int k = 0;
+  for (; k + 4 <= n; k += 4) {
+    const __m256d v = _mm256_loadu_pd(x + k);
+    const __m256d positive = _mm256_cmp_pd(v, zero, _CMP_GT_OQ);
+    const __m256d y = _ZGVdN4vv_pow(_mm256_blendv_pd(one, v, positive), pv);
+    _mm256_storeu_pd(x + k, _mm256_blendv_pd(v, y, positive));
+  }
+  if (k < n) {
+    alignas(32) double tail[4] = {1.0, 1.0, 1.0, 1.0};
+    for (int j = k; j < n; ++j) tail[j - k] = x[j] > 0.0 ? x[j] : 1.0;
+    _mm256_store_pd(tail, _ZGVdN4vv_pow(_mm256_load_pd(tail), pv));
+    for (int j = k; j < n; ++j)
+      if (x[j] > 0.0) x[j] = tail[j - k];
+  }
 }
 #endif
 
@@ -51,28 +69,12 @@ std::string VectorPowBackend() {
 
 void VectorPow::operator()(double* x, int n, double p) const {
 #ifdef MPDEM_VECTOR_POW
-  if (kBackend != Backend::kScalar) {
-    constexpr int kChunk = 64;  // packed values per call round (a grain has ~10 contacts)
-    alignas(64) double packed[kChunk + 8];
-    int where[kChunk];
-    const int lanes = kBackend == Backend::kAvx512 ? 8 : 4;
-    for (int start = 0; start < n;) {
-      // Branch-free packing: always write, advance only past positive values.
-      int count = 0;
-      for (; start < n && count < kChunk; ++start) {
-        packed[count] = x[start];
-        where[count] = start;
-        count += x[start] > 0.0;
-      }
-      if (count == 0) continue;
-      const int padded = (count + lanes - 1) / lanes * lanes;
-      for (int k = count; k < padded; ++k) packed[k] = 1.0;
-      if (lanes == 8)
-        Pow8(packed, padded, p);
-      else
-        Pow4(packed, padded, p);
-      for (int k = 0; k < count; ++k) x[where[k]] = packed[k];
-    }
+  if (kBackend == Backend::kAvx512) {
+    Pow8(x, n, p);
+    return;
+  }
+  if (kBackend == Backend::kAvx2) {
+    Pow4(x, n, p);
     return;
   }
 #endif
