@@ -105,9 +105,10 @@ struct ScalarPow {
 // then ShapeSums (tau and sum eta^p; pressure left 0).
 template <typename T, typename S>
 inline T EffectiveStrains(const Parameters<T>& law, const S* strain, int n, T* eta_out) {
+  // Selects instead of branches (the DEM's contact lists mix touching and separated pairs, so
+  // a branch mispredicts); adding +0 leaves the sum bitwise unchanged.
   T theta = T(0);
-  for (int j = 0; j < n; ++j)
-    if (strain[j] > S(0)) theta += T(strain[j]);
+  for (int j = 0; j < n; ++j) theta += strain[j] > S(0) ? T(strain[j]) : T(0);
   for (int j = 0; j < n; ++j) eta_out[j] = Eta(T(strain[j]), law.beta, theta);
   return theta;
 }
@@ -117,12 +118,12 @@ inline GrainState<T> ShapeSums(const Parameters<T>& law, const S* strain, int n,
                                const T* eta_p) {
   GrainState<T> state{theta, T(0), T(0), T(0)};
   // tau = sum eta^(p+1) as eta^p * eta: one power per contact.
+  // Branch-free as in EffectiveStrains: contacts with eta <= 0 add exactly +0.
   for (int j = 0; j < n; ++j) {
     const T eta = Eta(T(strain[j]), law.beta, theta);
-    if (eta > T(0)) {
-      state.sum_eta_p += eta_p[j];
-      state.tau += eta_p[j] * eta;
-    }
+    const T eta_p_j = eta > T(0) ? eta_p[j] : T(0);
+    state.sum_eta_p += eta_p_j;
+    state.tau += eta_p_j * eta;
   }
   return state;
 }
