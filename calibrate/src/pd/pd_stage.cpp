@@ -93,11 +93,13 @@ class PlateConfinementStage final : public engine::StageKind {
     ParamSpec across;
     across.name = "nodes_across";
     across.type = ParamType::kInteger;
-    across.default_value = 20;
+    // 24 from the resolution table (data/pd/convergence.md): from n = 24 to 28 every loading
+    // case changes by < 5% at strain 0.1 and 0.2; from 20 to 24 triaxial still moves 5.6%.
+    across.default_value = 24;
     across.unit = "1";
     across.minimum = 4;
     across.maximum = 200;
-    across.doc = "nodes across a diameter, h = 2R/n (even for shells); see data/pd/convergence.md";
+    across.doc = "nodes across a diameter, h = 2R/n (even for shells); 24: from 24 to 28 every case changes < 5% (data/pd/convergence.md)";
     v.push_back(across);
     auto& hf = v.emplace_back(Number("horizon_factor", 3.0, "1", "horizon delta = factor * h"));
     hf.minimum = 1.0;

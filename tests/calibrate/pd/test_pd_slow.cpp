@@ -1,8 +1,10 @@
 // Slow (ctest -L slow): the resolution study of data/pd/convergence.md. Runs every default
-// loading case at nodes_across 12, 16, 20, 24 with the default material (plastic) and prints
-// the table; the plate force at eps 0.1 and 0.2 must change by < 5% between the two finest.
+// loading case at nodes_across 12, 16, 20, 24, 28 with the default material (plastic) and
+// prints the table; the plate force at eps 0.1 and 0.2 must change by < 5% between the two
+// finest. (The whole study is hours on 2 cores: the table was made one row per process.)
 // Environment overrides, so that one process can run one row (the study runs rows in parallel):
-//   MPDEM_PD_CONVERGENCE_N="12 16 20 24"   resolutions (nodes_across)
+//   MPDEM_PD_CONVERGENCE_N="24 28"         resolutions (nodes_across); one value prints a row
+//                                          and checks nothing
 //   MPDEM_PD_CONVERGENCE_CASES="triaxial"  loading cases
 //   MPDEM_PD_DELTA_OVER_R=0.3              fixed horizon delta/R (horizon_factor = 0.3 n / 2)
 //                                          instead of the default horizon_factor 3 (delta = 3h)
@@ -43,7 +45,7 @@ double ForceAt(const PlateRunResult& r, double eps, double* worst_residual) {
 }
 
 TEST(PdConvergence, PlateForceConvergesWithNodesAcross) {
-  std::vector<int> ns = {12, 16, 20, 24};
+  std::vector<int> ns = {12, 16, 20, 24, 28};
   if (const char* env = std::getenv("MPDEM_PD_CONVERGENCE_N")) {
     ns.clear();
     std::istringstream in(env);
@@ -111,6 +113,7 @@ TEST(PdConvergence, PlateForceConvergesWithNodesAcross) {
       prev1 = f1;
       prev2 = f2;
     }
+    if (ns.size() < 2) continue;  // one row: nothing to compare
     EXPECT_LT(std::abs(last_change1), 0.05) << c;
     if (!std::isnan(last_change2)) {
       EXPECT_LT(std::abs(last_change2), 0.05) << c;

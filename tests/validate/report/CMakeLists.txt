@@ -7,7 +7,9 @@ target_include_directories(test_report PRIVATE ${MPDEM_SOURCE_DIR}/engine/src ${
 gtest_discover_tests(test_report TEST_PREFIX "report." DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "report")
 
 # Every shipped manifest must validate (kinds, parameter names and types, inputs, files).
+# (Lock files that `make run` writes beside them, *.lock.json, are not manifests.)
 file(GLOB MPDEM_PIPELINES CONFIGURE_DEPENDS ${MPDEM_SOURCE_DIR}/pipelines/*.json)
+list(FILTER MPDEM_PIPELINES EXCLUDE REGEX "\\.lock\\.json$")
 foreach(manifest ${MPDEM_PIPELINES})
   get_filename_component(stem ${manifest} NAME_WE)
   add_test(NAME report.pipeline_plans.${stem} COMMAND ${MPDEM_EXE} plan ${manifest})
