@@ -178,7 +178,9 @@ class PlateConfinementStage final : public engine::StageKind {
     ParamSpec mi;
     mi.name = "max_iterations";
     mi.type = ParamType::kInteger;
-    mi.default_value = 20000;
+    // 50 000: at n = 24 the first step of ratio:0 converged at 20 241 iterations (the residual
+    // falls late and fast); steps that find no equilibrium end earlier by the stall rule.
+    mi.default_value = 50000;
     mi.minimum = 1;
     mi.doc = "relaxation iterations per load step before the step counts as unconverged";
     v.push_back(mi);

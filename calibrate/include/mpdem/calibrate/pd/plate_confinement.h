@@ -29,7 +29,7 @@ struct PlateRunOptions {
   double max_strain = 0.3;           // plate travel / R for rate 1 at the last step
   int steps = 40;
   double tolerance = 1e-4;           // |residual force| / plate-force scale
-  int max_iterations = 20000;        // per load step
+  int max_iterations = 50000;        // per load step (the stage default; see pd_stage.cpp)
   double contact_radius_factor = 0.5;  // r_c = factor * h
   // Plate penalty k_w = factor * c_S h^3 / delta (c_S = 270 k/(pi delta^4)); DESIGN 3.4: the
   // classical factor 1 is far too soft, >= 100 was needed. Tests check that 10x stiffer
