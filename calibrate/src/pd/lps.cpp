@@ -235,9 +235,8 @@ LpsEnergies LpsKernel::Energies(std::span<const double> y_span, int threads,
     double dev = 0.0, rep = 0.0;  // sum w (e^d - e^dp)^2 ; sum V_j (d - r)^2
     for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
       const int j = g.neighbor[b];
-      const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
       const double len = g.bond_length_m[b];
-      const double r = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+      const double r = deformed_length_m_[b];  // |Y| at y, from the ThetaPass above
       if (!fracture || !broken_[b]) {
         const double ed = r - len - th3 * len - (plastic_state ? edp_[b] : 0.0);
         dev += g.BondWeight(b) * ed * ed;
@@ -293,21 +292,18 @@ std::vector<double> LpsKernel::ForceState(int i, std::span<const double> y_span)
 
 double LpsKernel::CommitPlastic(std::span<const double> y_span, int threads) {
   if (!plastic()) return 0.0;
+  // Energies runs pass 1 at y: theta_, the return factors and |Y| per bond are those of y.
   const double dissipation = Energies(y_span, threads).dissipation_J;
   const Grain& g = grain_;
-  const double* y = y_span.data();
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (int i = 0; i < g.nodes; ++i) {
     const double s = ab_[2 * i + 1] / alpha_[i];
     if (s >= 1.0) continue;
-    const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
     const double th3 = theta_[i] / 3.0;
     for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
       if (!broken_.empty() && broken_[b]) continue;
-      const int j = g.neighbor[b];
-      const double d0 = y[3 * j] - xi0, d1 = y[3 * j + 1] - xi1, d2 = y[3 * j + 2] - xi2;
       const double len = g.bond_length_m[b];
-      const double ed = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) - len - th3 * len;
+      const double ed = deformed_length_m_[b] - len - th3 * len;
       edp_[b] += (1.0 - s) * (ed - edp_[b]);
     }
   }

@@ -223,7 +223,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     for (double& v : m) v *= 0.25 * o.mass_safety;
     return m;
   }();
-  std::vector<Sym3> mass(n), inv_mass(n);
+  std::vector<Sym3> inv_mass(n);
   const double penalty = o.contact_stiffness_factor * kernel.repulsion_constant() *
                          g.spacing_m * g.spacing_m * g.spacing_m / g.horizon_m;
   const double penalty_mass = 0.25 * o.mass_safety * penalty;
@@ -267,7 +267,6 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
         m[4] += penalty_mass * nv[0] * nv[2];
         m[5] += penalty_mass * nv[1] * nv[2];
       }
-      mass[i] = m;
       inv_mass[i] = Inverse(m);
     }
     std::fill(v.begin(), v.end(), 0.0);
@@ -300,12 +299,13 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       if (it % 1000 == 0 && it > 0) {
         // An inverted bond (projected length <= 0) is collapse whatever the relaxation does
         // next (DESIGN 3.5): end the step here instead of relaxing a crushed grain.
-        if (kernel.MinBondRatio(y) <= 0.0) {
+        const double bond_ratio = kernel.MinBondRatio(y);
+        if (bond_ratio <= 0.0) {
           inverted = true;
           break;
         }
         if (it >= 3000 && best_residual > 0.5 * best_residual_ago &&
-            (best_residual > kStallResidual * o.tolerance || kernel.MinBondRatio(y) < 0.3)) {
+            (best_residual > kStallResidual * o.tolerance || bond_ratio < 0.3)) {
           stalled = true;
           break;
         }

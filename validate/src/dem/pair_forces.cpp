@@ -6,7 +6,9 @@
 #include <cstring>
 #include <limits>
 
+#include "cpu_simd.h"
 #include "mpdem/calibrate/multipoint_law.h"
+#include "mpdem/engine/error.h"
 
 namespace mpdem::validate::dem::detail {
 namespace {
@@ -217,52 +219,36 @@ __attribute__((target("avx512f"))) void PairForcesAvx512(
     const PairSlots& slots){MPDEM_PAIR_FORCES_BODY}
 #endif
 
-// The clones this CPU can run: 1 baseline, 2 + AVX2, 3 + AVX-512 (checked once, at start-up).
-int Available() {
+// Clones by variant: 0 baseline, 1 AVX2, 2 AVX-512 (the baseline stands in off x86-64).
 #if defined(__x86_64__) && defined(__GNUC__)
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f")) return 3;
-  if (__builtin_cpu_supports("avx2")) return 2;
+#define MPDEM_PAIR_CLONES(name) {name##Baseline, name##Avx2, name##Avx512}
+#else
+#define MPDEM_PAIR_CLONES(name) {name##Baseline, name##Baseline, name##Baseline}
 #endif
-  return 1;
-}
+const PairStrainsFn kStrainsClones[3] = MPDEM_PAIR_CLONES(PairStrains);
+const PairForcesFn kForcesClones[3] = MPDEM_PAIR_CLONES(PairForces);
 
-// Variant 0 baseline, 1 AVX2, 2 AVX-512.
-PairStrainsFn StrainsClone(int variant) {
-#if defined(__x86_64__) && defined(__GNUC__)
-  if (variant == 2) return PairStrainsAvx512;
-  if (variant == 1) return PairStrainsAvx2;
-#endif
-  return PairStrainsBaseline;
-}
-
-PairForcesFn ForcesClone(int variant) {
-#if defined(__x86_64__) && defined(__GNUC__)
-  if (variant == 2) return PairForcesAvx512;
-  if (variant == 1) return PairForcesAvx2;
-#endif
-  return PairForcesBaseline;
-}
-
-const int kBestVariant = Available() - 1;
-const PairStrainsFn kPairStrains = StrainsClone(kBestVariant);
-const PairForcesFn kPairForces = ForcesClone(kBestVariant);
+const int kBestVariant = static_cast<int>(CpuSimdLevel());
+const PairStrainsFn kPairStrains = kStrainsClones[kBestVariant];
+const PairForcesFn kPairForces = kForcesClones[kBestVariant];
 
 }  // namespace
 
-int AvailablePairVariants() { return Available(); }
+int AvailablePairVariants() { return kBestVariant + 1; }
 
 double PairStrainsVariant(int variant, const PairGrains& grains, double unloading_stiffness_ratio,
                           const std::uint32_t* lower, const std::uint32_t* upper,
                           std::uint32_t begin, std::uint32_t end, float* strain_max, double* slot) {
-  return StrainsClone(variant)(grains, unloading_stiffness_ratio, lower, upper, begin, end,
+  MPDEM_ASSERT(variant >= 0 && variant < 3, "pair kernel variant out of range");
+  return kStrainsClones[variant](grains, unloading_stiffness_ratio, lower, upper, begin, end,
                                strain_max, slot);
 }
 
 void PairForcesVariant(int variant, const PairConstants& constants, const PairGrains& grains,
                        const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
                        std::uint32_t end, const PairSlots& slots) {
-  ForcesClone(variant)(constants, grains, lower, upper, begin, end, slots);
+  MPDEM_ASSERT(variant >= 0 && variant < 3, "pair kernel variant out of range");
+  kForcesClones[variant](constants, grains, lower, upper, begin, end, slots);
 }
 
 double PairStrains(const PairGrains& grains, double unloading_stiffness_ratio,

@@ -3,6 +3,8 @@
 
 #include <cmath>
 
+#include "cpu_simd.h"
+
 #if defined(MPDEM_HAVE_LIBMVEC) && defined(__x86_64__)
 #include <immintrin.h>
 #define MPDEM_VECTOR_POW 1
@@ -20,9 +22,11 @@ enum class Backend { kScalar, kAvx2, kAvx512 };
 
 Backend Detect() {
 #ifdef MPDEM_VECTOR_POW
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f")) return Backend::kAvx512;
-  if (__builtin_cpu_supports("avx2")) return Backend::kAvx2;
+  switch (detail::CpuSimdLevel()) {
+    case detail::SimdLevel::kAvx512: return Backend::kAvx512;
+    case detail::SimdLevel::kAvx2: return Backend::kAvx2;
+    case detail::SimdLevel::kBaseline: break;
+  }
 #endif
   return Backend::kScalar;
 }

@@ -1,0 +1,24 @@
+// The widest SIMD level this CPU runs, for the DEM kernel's per-ISA code (pair_forces.cpp
+// clones, vector_pow.cpp libmvec calls). Checked once per process, never from the thread
+// count, so every thread and every run on this machine uses the same code.
+#pragma once
+
+namespace mpdem::validate::dem::detail {
+
+enum class SimdLevel { kBaseline = 0, kAvx2 = 1, kAvx512 = 2 };
+
+inline SimdLevel CpuSimdLevel() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  static const SimdLevel level = [] {
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx512f")) return SimdLevel::kAvx512;
+    if (__builtin_cpu_supports("avx2")) return SimdLevel::kAvx2;
+    return SimdLevel::kBaseline;
+  }();
+  return level;
+#else
+  return SimdLevel::kBaseline;
+#endif
+}
+
+}  // namespace mpdem::validate::dem::detail
