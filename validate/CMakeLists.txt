@@ -19,5 +19,6 @@ endif()
 # The pair kernel is vectorised (AVX-512 / AVX2 / baseline clones) and must give the same bits
 # in every clone: no FMA contraction; no errno or trap semantics on sqrt/div, which only block
 # vectorisation (the IEEE results do not change).
-set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/pair_forces.cpp APPEND PROPERTY
+set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/pair_forces.cpp
+                    ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/grain_law.cpp APPEND PROPERTY
              COMPILE_OPTIONS -ffp-contract=off -fno-math-errno -fno-trapping-math)

@@ -4,7 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
+#include <array>
 
+#include "dem/grain_law.h"
 #include "dem/pair_forces.h"
 #include "mpdem/calibrate/multipoint_law.h"
 #include "mpdem/engine/random.h"
@@ -18,6 +21,12 @@ constexpr double kR = 5e-4;
 
 law::Grain GrainOf(const Options& o, double r) {
   return law::Grain::FromElastic(r, o.youngs_modulus_Pa, o.poisson_ratio);
+}
+
+std::uint64_t BitsOf(double v) {
+  std::uint64_t b;
+  std::memcpy(&b, &v, sizeof b);
+  return b;
 }
 
 Walls NoWalls() {
@@ -209,6 +218,70 @@ TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
           std::memcmp(springs[v].data(), springs[0].data(), springs[0].size() * sizeof(float)), 0)
           << "variant " << v;
     }
+  }
+}
+
+// Pass 1's law with one grain per SIMD lane: every compiled variant gives, lane by lane, the
+// bits of law::ComputeGrainState + ContactForceFromEtaP on that grain's contacts alone (with
+// the kernel's pow backend), whatever the other lanes hold.
+TEST(DemKernel, GrainLawLanesAreTheLawGrainByGrain) {
+  Random rng(77);
+  constexpr int kL = detail::kLawLanes;
+  for (law::Variant variant : {law::Variant::kSeed, law::Variant::kVariational}) {
+    const law::Parameters<double> lp{0.056, 0.37, 1.33, 0.05, 1.0};
+    std::array<int, kL> count{};
+    int rows = 0;
+    for (int q = 0; q < kL; ++q) {
+      count[q] = q == 3 ? 0 : static_cast<int>(rng.Uniform(0, 14.99));  // lane 3: no contact
+      rows = std::max(rows, count[q]);
+    }
+    std::vector<double> strain(static_cast<std::size_t>(rows) * kL,
+                               -std::numeric_limits<double>::infinity());
+    std::array<double, kL> radius{};
+    for (int q = 0; q < kL; ++q) {
+      radius[q] = kR * rng.Uniform(0.8, 1.2);
+      for (int j = 0; j < count[q]; ++j)
+        strain[j * kL + q] = j % 5 == 4 ? 0.0 : rng.Uniform(-0.06, 0.2);
+    }
+    const law::Grain base = law::Grain::FromElastic(kR, 5e9, 0.4);
+    std::vector<std::vector<double>> results;
+    for (int v = 0; v < detail::AvailablePairVariants(); ++v) {
+      std::vector<double> eta(strain.size()), eta_p(strain.size()), force(strain.size());
+      std::array<double, kL> theta{}, tau{}, sum_eta_p{}, pressure{};
+      detail::GrainLawLanesVariant(
+          v,
+          detail::LawLanesInput{&lp, variant, base.bulk_modulus_Pa, base.youngs_modulus_Pa,
+                                base.poisson_ratio, radius.data(), rows, strain.data()},
+          detail::LawLanesOutput{theta.data(), tau.data(), sum_eta_p.data(), pressure.data(),
+                                 eta.data(), eta_p.data(), force.data()});
+      for (int q = 0; q < kL; ++q) {
+        std::vector<double> own(static_cast<std::size_t>(count[q])), own_eta_p(own.size() + 1);
+        for (int j = 0; j < count[q]; ++j) own[j] = strain[j * kL + q];
+        const law::Grain grain{radius[q], base.bulk_modulus_Pa, base.youngs_modulus_Pa,
+                               base.poisson_ratio};
+        const auto st = law::ComputeGrainState(lp, grain, own.data(), count[q],
+                                               own_eta_p.data(), VectorPow{});
+        EXPECT_EQ(BitsOf(theta[q]), BitsOf(st.theta)) << "lane " << q << " variant " << v;
+        EXPECT_EQ(BitsOf(tau[q]), BitsOf(st.tau)) << "lane " << q;
+        EXPECT_EQ(BitsOf(sum_eta_p[q]), BitsOf(st.sum_eta_p)) << "lane " << q;
+        EXPECT_EQ(BitsOf(pressure[q]), BitsOf(st.pressure)) << "lane " << q;
+        for (int j = 0; j < count[q]; ++j)
+          EXPECT_EQ(BitsOf(force[j * kL + q]),
+                    BitsOf(law::ContactForceFromEtaP(lp, variant, st, own[j], own_eta_p[j])))
+              << "lane " << q << " contact " << j;
+      }
+      std::vector<double> all(force.begin(), force.end());
+      all.insert(all.end(), pressure.begin(), pressure.end());
+      results.push_back(all);
+    }
+    int loaded = 0;
+    for (int q = 0; q < kL; ++q) loaded += results[0][strain.size() + q] > 0.0;
+    EXPECT_GT(loaded, kL / 2);
+    for (std::size_t v = 1; v < results.size(); ++v)
+      EXPECT_EQ(std::memcmp(results[v].data(), results[0].data(),
+                            results[0].size() * sizeof(double)),
+                0)
+          << "variant " << v;
   }
 }
 

@@ -9,6 +9,7 @@
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/dem.h"
 #include "mpdem/validate/vector_pow.h"
+#include "grain_law.h"
 #include "pair_forces.h"
 
 namespace mpdem::validate::dem {
@@ -354,85 +355,83 @@ void System::Pass0(int threads) {
   max_contact_strain_ = max_strain;
 }
 
-// Pass 1 (per grain): contact strains from the pair slots (the pairs where the grain is upper,
-// then lower, i.e. partners ascending, then walls) -> law state -> F_ji into the slots
-// ([1] from the lower grain, [2] from the upper). Grains go in chunks so that the eta^p and
-// the tau^m of a chunk are SIMD batches (law::EffectiveStrains, powers, law::ShapeSums).
+// Pass 1 (per grain, detail::kLawLanes grains at once): contact strains from the pair slots
+// (the pairs where the grain is upper, then lower, i.e. partners ascending), then the walls,
+// transposed into one row per contact (grain_law.h) -> the law with one grain per SIMD lane ->
+// F_ji into the slots ([1] from the lower grain, [2] from the upper). Each lane sums its own
+// contacts in the order of law::ComputeGrainState, so the chunking changes no bit.
 void System::Pass1(int threads) {
+  constexpr int kLanes = detail::kLawLanes;
   const int n = size();
-  const auto& lp = law_.parameters;
-  const law::Variant variant = law_.variant;
-  const VectorPow pow_batch;
-  constexpr int kChunk = 16;
-  const int chunks = (n + kChunk - 1) / kChunk;
+  const int chunks = (n + kLanes - 1) / kLanes;
+  constexpr double kUnused = -std::numeric_limits<double>::infinity();  // adds +0 to the law
   double max_theta = 0.0, max_strain = max_contact_strain_;
 #pragma omp parallel num_threads(threads) reduction(max : max_theta, max_strain)
   {
-    std::vector<double> strain(64 * kChunk), eta_p(64 * kChunk);
-    std::array<int, kChunk + 1> first{};
-    std::array<law::GrainState<double>, kChunk> state{};
-    std::array<double, kChunk> tau_pow_m{}, theta{};
+    std::vector<double> strain, eta, eta_p, force;
+    std::vector<std::uint32_t> dest;  // slot entry of each contact (walls: none)
+    std::array<int, kLanes> contacts{};
+    std::array<double, kLanes> radius{}, theta{}, tau{}, sum_eta_p{}, pressure{};
 #pragma omp for schedule(static)
     for (int chunk = 0; chunk < chunks; ++chunk) {
-      const int i_begin = chunk * kChunk, i_end = std::min(n, i_begin + kChunk);
-      std::size_t need = 0;
-      for (int i = i_begin; i < i_end; ++i)
-        need += (upper_offsets_[i + 1] - upper_offsets_[i]) +
-                (pair_offsets_[i + 1] - pair_offsets_[i]) + kWalls;
-      if (strain.size() < need) {
-        strain.resize(need);
-        eta_p.resize(need);
+      const int i_begin = chunk * kLanes, used = std::min(n, i_begin + kLanes) - i_begin;
+      int contact_rows = 0;
+      for (int q = 0; q < used; ++q) {
+        const int i = i_begin + q;
+        contacts[q] = static_cast<int>((upper_offsets_[i + 1] - upper_offsets_[i]) +
+                                       (pair_offsets_[i + 1] - pair_offsets_[i]));
+        contact_rows = std::max(contact_rows, contacts[q]);
       }
-      int count = 0;
-      for (int i = i_begin; i < i_end; ++i) {
-        const int q = i - i_begin;
-        first[q] = count;
-        for (std::uint32_t u = upper_offsets_[i]; u < upper_offsets_[i + 1]; ++u)
-          strain[count++] = slots_[4 * upper_pair_[u] + 0];
-        for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k)
-          strain[count++] = slots_[4 * k + 0];
+      const int rows = contact_rows + kWalls;
+      const std::size_t entries = static_cast<std::size_t>(rows) * kLanes;
+      if (strain.size() < entries) {
+        for (auto* v : {&strain, &eta, &eta_p, &force}) v->resize(entries);
+        dest.resize(entries);
+      }
+      std::fill(strain.begin(), strain.begin() + static_cast<std::ptrdiff_t>(entries), kUnused);
+      for (int q = 0; q < kLanes; ++q) radius[q] = q < used ? radius_[i_begin + q] : 1.0;
+      for (int q = 0; q < used; ++q) {
+        const int i = i_begin + q;
+        std::size_t e = static_cast<std::size_t>(q);
+        for (std::uint32_t u = upper_offsets_[i]; u < upper_offsets_[i + 1]; ++u, e += kLanes) {
+          strain[e] = slots_[4 * upper_pair_[u] + 0];
+          dest[e] = 4 * upper_pair_[u] + 2;
+        }
+        for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k, e += kLanes) {
+          strain[e] = slots_[4 * k + 0];
+          dest[e] = 4 * k + 1;
+        }
         const double xi = x_[i], yi = y_[i], zi = z_[i], ri = radius_[i];
         auto wall = [&](int w, double distance_m) {
           const double eps = (ri - distance_m) / ri;
           max_strain = std::max(max_strain, eps);
           float& stored = wall_strain_max_[i * kWalls + w];
           stored = UpdatedStrainMax(eps, stored);
-          strain[count++] = EffectiveStrain(eps, stored);
+          strain[static_cast<std::size_t>(contact_rows + w) * kLanes + q] =
+              EffectiveStrain(eps, stored);
         };
         if (walls_.cylinder)
           wall(kCylinder, walls_.cylinder_radius_m - std::sqrt(xi * xi + yi * yi));
         if (walls_.bottom) wall(kBottom, zi - walls_.bottom_z_m);
         if (walls_.ram) wall(kRam, walls_.ram_z_m - zi);
-        theta[q] = law::EffectiveStrains(lp, strain.data() + first[q], count - first[q],
-                                         eta_p.data() + first[q]);
       }
-      first[i_end - i_begin] = count;
-      // eta^p of all contacts of the chunk in one SIMD batch; pass 2 reuses them (no second pow).
-      pow_batch(eta_p.data(), count, lp.p);
-      for (int q = 0; q < i_end - i_begin; ++q) {
-        state[q] = law::ShapeSums(lp, strain.data() + first[q], first[q + 1] - first[q], theta[q],
-                                  eta_p.data() + first[q]);
-        tau_pow_m[q] = state[q].tau;
-      }
-      pow_batch(tau_pow_m.data(), i_end - i_begin, lp.m);
-      for (int i = i_begin; i < i_end; ++i) {
-        const int q = i - i_begin;
-        // = Grain::FromElastic (the same bulk modulus expression, evaluated once).
-        const law::Grain grain{radius_[i], bulk_modulus_Pa_, options_.youngs_modulus_Pa,
-                               options_.poisson_ratio};
-        law::GrainState<double>& st = state[q];
-        st.pressure = law::GrainPressure(lp, grain, st.tau, tau_pow_m[q]);
-        int c = first[q];
-        for (std::uint32_t u = upper_offsets_[i]; u < upper_offsets_[i + 1]; ++u, ++c)
-          slots_[4 * upper_pair_[u] + 2] =
-              law::ContactForceFromEtaP(lp, variant, st, strain[c], eta_p[c]);
-        for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k, ++c)
-          slots_[4 * k + 1] = law::ContactForceFromEtaP(lp, variant, st, strain[c], eta_p[c]);
-        theta_[i] = st.theta;
-        tau_[i] = st.tau;
-        pressure_[i] = st.pressure;
-        sum_eta_p_[i] = st.sum_eta_p;
-        max_theta = std::max(max_theta, st.theta);
+      detail::GrainLawLanes(
+          detail::LawLanesInput{&law_.parameters, law_.variant, bulk_modulus_Pa_,
+                                options_.youngs_modulus_Pa, options_.poisson_ratio, radius.data(),
+                                rows, strain.data()},
+          detail::LawLanesOutput{theta.data(), tau.data(), sum_eta_p.data(), pressure.data(),
+                                 eta.data(), eta_p.data(), force.data()});
+      for (int q = 0; q < used; ++q) {
+        const int i = i_begin + q;
+        for (int j = 0; j < contacts[q]; ++j) {
+          const std::size_t e = static_cast<std::size_t>(j) * kLanes + q;
+          slots_[dest[e]] = force[e];
+        }
+        theta_[i] = theta[q];
+        tau_[i] = tau[q];
+        pressure_[i] = pressure[q];
+        sum_eta_p_[i] = sum_eta_p[q];
+        max_theta = std::max(max_theta, theta[q]);
       }
     }
   }

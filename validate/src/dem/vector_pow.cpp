@@ -42,6 +42,7 @@ __attribute__((target("avx512f"))) void Pow8(double* x, int n, double p) {
     const __mmask8 in = n - k >= 8 ? __mmask8(0xFF) : __mmask8((1u << (n - k)) - 1u);
     const __m512d v = _mm512_maskz_loadu_pd(in, x + k);
     const __mmask8 positive = _mm512_cmp_pd_mask(v, zero, _CMP_GT_OQ);
+    if (positive == 0) continue;  // nothing to raise (e.g. padding rows of pass 1)
     const __m512d y = _ZGVeN8vv_pow(_mm512_mask_blend_pd(positive, one, v), pv);
     _mm512_mask_storeu_pd(x + k, positive, y);
   }
@@ -52,6 +53,7 @@ __attribute__((target("avx2"))) void Pow4(double* x, int n, double p) {
   for (; k + 4 <= n; k += 4) {
     const __m256d v = _mm256_loadu_pd(x + k);
     const __m256d positive = _mm256_cmp_pd(v, zero, _CMP_GT_OQ);
+    if (_mm256_movemask_pd(positive) == 0) continue;
     const __m256d y = _ZGVdN4vv_pow(_mm256_blendv_pd(one, v, positive), pv);
     _mm256_storeu_pd(x + k, _mm256_blendv_pd(v, y, positive));
   }

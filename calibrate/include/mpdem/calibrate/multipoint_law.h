@@ -74,11 +74,20 @@ struct GrainState {
   T pressure;     // A k R^2 tau^m, "like a hydrostatic pressure" (N)
 };
 
+// Per-contact primitives of the law. The grain-level functions below are built from them, and
+// a DEM that evaluates many grains at once (one grain per SIMD lane) calls the same ones, so the
+// law has one implementation. All are selects, not branches.
+
+// xi_j = max(0, eps_j), the compressive part of a contact strain (its term of theta).
+template <typename T, typename S>
+inline T CompressiveStrain(const S& strain) {
+  return strain > S(0) ? T(strain) : T(0);
+}
+
 template <typename T>
 inline T Theta(const T* strain, int n) {
   T theta = T(0);
-  for (int j = 0; j < n; ++j)
-    if (strain[j] > T(0)) theta += strain[j];
+  for (int j = 0; j < n; ++j) theta += CompressiveStrain<T>(strain[j]);
   return theta;
 }
 
@@ -86,6 +95,15 @@ template <typename T>
 inline T Eta(const T& strain, const T& beta, const T& theta) {
   const T eta = strain + beta * theta;
   return eta > T(0) ? eta : T(0);
+}
+
+// One contact's terms of sum eta^p and tau = sum eta^(p+1), from eta and eta^p (a contact
+// with eta <= 0 adds exactly +0; eta^(p+1) as eta^p * eta, one power per contact).
+template <typename T>
+inline void AddShapeTerm(T& tau, T& sum_eta_p, const T& eta, const T& eta_p) {
+  const T eta_p_j = eta > T(0) ? eta_p : T(0);
+  sum_eta_p += eta_p_j;
+  tau += eta_p_j * eta;
 }
 
 // Elementary-function backend of ComputeGrainState: x[k] <- x[k]^p wherever x[k] > 0 (zeros stay
@@ -108,7 +126,7 @@ inline T EffectiveStrains(const Parameters<T>& law, const S* strain, int n, T* e
   // Selects instead of branches (the DEM's contact lists mix touching and separated pairs, so
   // a branch mispredicts); adding +0 leaves the sum bitwise unchanged.
   T theta = T(0);
-  for (int j = 0; j < n; ++j) theta += strain[j] > S(0) ? T(strain[j]) : T(0);
+  for (int j = 0; j < n; ++j) theta += CompressiveStrain<T>(strain[j]);
   for (int j = 0; j < n; ++j) eta_out[j] = Eta(T(strain[j]), law.beta, theta);
   return theta;
 }
@@ -119,12 +137,8 @@ inline GrainState<T> ShapeSums(const Parameters<T>& law, const S* strain, int n,
   GrainState<T> state{theta, T(0), T(0), T(0)};
   // tau = sum eta^(p+1) as eta^p * eta: one power per contact.
   // Branch-free as in EffectiveStrains: contacts with eta <= 0 add exactly +0.
-  for (int j = 0; j < n; ++j) {
-    const T eta = Eta(T(strain[j]), law.beta, theta);
-    const T eta_p_j = eta > T(0) ? eta_p[j] : T(0);
-    state.sum_eta_p += eta_p_j;
-    state.tau += eta_p_j * eta;
-  }
+  for (int j = 0; j < n; ++j)
+    AddShapeTerm(state.tau, state.sum_eta_p, Eta(T(strain[j]), law.beta, theta), eta_p[j]);
   return state;
 }
 

@@ -6,9 +6,10 @@
 // and every grain also lists the pairs where it is the upper index. A step is five passes,
 // each writing only what it owns, so results are bitwise identical for any thread count:
 //   pass 0 (per pair, SIMD): contact strain, memory of the largest strain, eps_eff;
-//   pass 1 (per grain): its contact strains (partners ascending, then walls) -> the law
-//           (law::EffectiveStrains, eta^p of a chunk of grains in one SIMD pow, law::ShapeSums,
-//           tau^m batched, law::GrainPressure) -> F_ji of each contact into the pair's slot;
+//   pass 1 (per grain, 16 at once): their contact strains (partners ascending, then walls),
+//           transposed to one grain per SIMD lane -> the law's per-contact primitives
+//           (validate/src/dem/grain_law.h: theta, eta, eta^p of the chunk in one SIMD pow, tau,
+//           tau^m, pressure) -> F_ji of each contact into the pair's slot;
 //   pass 2 (per pair, SIMD, validate/src/dem/pair_forces.cpp): F_n = 1/2 (F_ji + F_ij) + Hertz,
 //           normal damping, friction with the pair's spring: force on the lower grain;
 //   pass 3 (per grain): gathers its pairs' forces and torques (upper pairs, then lower, in

@@ -1,0 +1,94 @@
+// Pass 1's law with one grain per SIMD lane (see grain_law.h).
+#include "grain_law.h"
+
+#include "cpu_simd.h"
+#include "mpdem/engine/error.h"
+#include "mpdem/validate/vector_pow.h"
+
+namespace mpdem::validate::dem::detail {
+namespace {
+
+constexpr int kL = kLawLanes;
+
+__attribute__((always_inline)) inline void LawBody(const LawLanesInput& in,
+                                                   const LawLanesOutput& out) {
+  const law::Parameters<double>& lp = *in.parameters;
+  const double beta = lp.beta;
+  const int rows = in.rows;
+  const double* strain = in.strain;
+  double *eta = out.eta, *eta_p = out.eta_p, *force = out.force;
+  double theta[kL], tau[kL], sum_eta_p[kL], pressure[kL], tau_pow_m[kL];
+#pragma omp simd
+  for (int q = 0; q < kL; ++q) theta[q] = 0.0;
+  // theta = sum of the compressive strains, row by row (each lane its contacts in order).
+  for (int j = 0; j < rows; ++j)
+#pragma omp simd
+    for (int q = 0; q < kL; ++q) theta[q] += law::CompressiveStrain<double>(strain[j * kL + q]);
+  for (int j = 0; j < rows; ++j)
+#pragma omp simd
+    for (int q = 0; q < kL; ++q) {
+      const double e = law::Eta(strain[j * kL + q], beta, theta[q]);
+      eta[j * kL + q] = e;
+      eta_p[j * kL + q] = e;
+    }
+  // eta^p of the whole chunk in one batch (vectors without a positive entry are skipped).
+  VectorPow{}(eta_p, rows * kL, lp.p);
+#pragma omp simd
+  for (int q = 0; q < kL; ++q) tau[q] = sum_eta_p[q] = 0.0;
+  for (int j = 0; j < rows; ++j)
+#pragma omp simd
+    for (int q = 0; q < kL; ++q)
+      law::AddShapeTerm(tau[q], sum_eta_p[q], eta[j * kL + q], eta_p[j * kL + q]);
+#pragma omp simd
+  for (int q = 0; q < kL; ++q) tau_pow_m[q] = tau[q];
+  VectorPow{}(tau_pow_m, kL, lp.m);
+#pragma omp simd
+  for (int q = 0; q < kL; ++q) {
+    const law::Grain grain{in.radius_m[q], in.bulk_modulus_Pa, in.youngs_modulus_Pa,
+                           in.poisson_ratio};
+    pressure[q] = law::GrainPressure(lp, grain, tau[q], tau_pow_m[q]);
+  }
+  const law::Variant variant = in.variant;
+  for (int j = 0; j < rows; ++j)
+#pragma omp simd
+    for (int q = 0; q < kL; ++q) {
+      const law::GrainState<double> state{theta[q], tau[q], sum_eta_p[q], pressure[q]};
+      force[j * kL + q] =
+          law::ContactForceFromEtaP(lp, variant, state, strain[j * kL + q], eta_p[j * kL + q]);
+    }
+#pragma omp simd
+  for (int q = 0; q < kL; ++q) {
+    out.theta[q] = theta[q];
+    out.tau[q] = tau[q];
+    out.sum_eta_p[q] = sum_eta_p[q];
+    out.pressure[q] = pressure[q];
+  }
+}
+
+using LawFn = void (*)(const LawLanesInput&, const LawLanesOutput&);
+
+void LawBaseline(const LawLanesInput& in, const LawLanesOutput& out) { LawBody(in, out); }
+#if defined(__x86_64__) && defined(__GNUC__)
+__attribute__((target("avx2"))) void LawAvx2(const LawLanesInput& in, const LawLanesOutput& out) {
+  LawBody(in, out);
+}
+__attribute__((target("avx512f"))) void LawAvx512(const LawLanesInput& in,
+                                                  const LawLanesOutput& out) {
+  LawBody(in, out);
+}
+const LawFn kClones[3] = {LawBaseline, LawAvx2, LawAvx512};
+#else
+const LawFn kClones[3] = {LawBaseline, LawBaseline, LawBaseline};
+#endif
+const LawFn kBest = kClones[static_cast<int>(CpuSimdLevel())];
+
+}  // namespace
+
+void GrainLawLanes(const LawLanesInput& in, const LawLanesOutput& out) { kBest(in, out); }
+
+void GrainLawLanesVariant(int variant, const LawLanesInput& in, const LawLanesOutput& out) {
+  MPDEM_ASSERT(variant >= 0 && variant < 3, "grain law variant out of range");
+  kClones[variant](in, out);
+}
+
+}  // namespace mpdem::validate::dem::detail
