@@ -167,7 +167,7 @@ TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
   }
   std::vector<std::uint32_t> lower(pairs), upper(pairs);
   std::vector<float> strain_max(pairs), sx(pairs), sy(pairs), sz(pairs);
-  std::vector<double> slot(4 * pairs), inv_distance(pairs);
+  std::vector<double> slot(4 * pairs);
   for (int k = 0; k < pairs; ++k) {
     lower[k] = static_cast<std::uint32_t>(rng.Uniform(0, grains - 1));
     upper[k] = std::min<std::uint32_t>(
@@ -188,7 +188,8 @@ TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
     std::vector<std::vector<float>> springs;
     for (int variant = 0; variant < detail::AvailablePairVariants(); ++variant) {
       std::vector<float> m = strain_max, a = sx, b = sy, c = sz;
-      std::vector<double> sl = slot, inv = inv_distance;
+      std::vector<double> sl = slot;
+      std::vector<float> tx(pairs), ty(pairs), tz(pairs);
       // Pass 0 on positions, then made-up law forces for pass 2 (F_ji of both sides).
       const double largest = detail::PairStrainsVariant(
           variant, g, 10.0, lower.data(), upper.data(), 0, pairs, m.data(), sl.data());
@@ -198,10 +199,32 @@ TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
       }
       detail::PairForcesVariant(
           variant, constants, g, lower.data(), upper.data(), 0, pairs,
-          detail::PairSlots{sl.data(), inv.data(), a.data(), b.data(), c.data()});
+          detail::PairSlots{sl.data(), tx.data(), ty.data(), tz.data(), a.data(), b.data(),
+                            c.data()});
       sl.push_back(largest);
-      sl.insert(sl.end(), inv.begin(), inv.end());
       out.push_back(sl);
+      // The torque arm n x F of every active pair is perpendicular to the normal (and to F).
+      for (int k = 0; k < pairs; ++k) {
+        if (!(sl[4 * k + 3] > 0.0)) {
+          EXPECT_EQ(tx[k], 0.0f);
+          continue;
+        }
+        const double dx = x[upper[k]] - x[lower[k]], dy = y[upper[k]] - y[lower[k]],
+                     dz = z[upper[k]] - z[lower[k]];
+        const double t_dot_d = tx[k] * dx + ty[k] * dy + tz[k] * dz;
+        const double t_dot_f = tx[k] * sl[4 * k] + ty[k] * sl[4 * k + 1] + tz[k] * sl[4 * k + 2];
+        const double t_norm = std::sqrt(double(tx[k]) * tx[k] + double(ty[k]) * ty[k] +
+                                        double(tz[k]) * tz[k]);
+        const double d_norm = std::sqrt(dx * dx + dy * dy + dz * dz);
+        const double f_norm = std::sqrt(sl[4 * k] * sl[4 * k] + sl[4 * k + 1] * sl[4 * k + 1] +
+                                        sl[4 * k + 2] * sl[4 * k + 2]);
+        EXPECT_LE(std::abs(t_dot_d), 1e-6 * t_norm * d_norm) << "pair " << k;
+        EXPECT_LE(std::abs(t_dot_f), 1e-6 * t_norm * f_norm) << "pair " << k;
+        EXPECT_LE(t_norm, f_norm * (1.0 + 1e-6)) << "pair " << k;
+      }
+      m.insert(m.end(), tx.begin(), tx.end());
+      m.insert(m.end(), ty.begin(), ty.end());
+      m.insert(m.end(), tz.begin(), tz.end());
       m.insert(m.end(), a.begin(), a.end());
       m.insert(m.end(), b.begin(), b.end());
       m.insert(m.end(), c.begin(), c.end());
@@ -314,6 +337,37 @@ TEST(DemKernel, GrainBetweenTwoWallsGivesPlateForce) {
 
 // A dense random cloud with velocities, friction and damping: pair forces are equal and
 // opposite, so total linear momentum stays at its initial value (to rounding).
+// A wall more than a diameter from the centre (eps < -1) still pushes when bulging reaches it
+// (beta theta > 1): the far-wall shortcuts of passes 1 and 3 must not drop it.
+TEST(DemKernel, FarWallIsSeenWhenBulgingReachesIt) {
+  Options o;
+  LawSetup law;
+  law.parameters.beta = 1.2;
+  Walls w = NoWalls();
+  w.bottom = w.ram = w.cylinder = true;
+  const double eps = 0.5;  // theta = 1 from the punches, beta theta = 1.2
+  w.bottom_z_m = -kR * (1.0 - eps);
+  w.ram_z_m = kR * (1.0 - eps);
+  const double gap = 2.1 * kR;  // cylinder wall: eps = -1.1, eta = 0.1
+  w.cylinder_radius_m = 10 * kR;
+  const double x0 = w.cylinder_radius_m - gap;
+  System system(o, law, w, {x0}, {0.0}, {0.0}, {kR});
+  system.ComputeForces(1);
+  const double e_cyl = (kR - (w.cylinder_radius_m - std::sqrt(x0 * x0))) / kR;
+  const double e_bottom = (kR - (0.0 - w.bottom_z_m)) / kR, e_ram = (kR - (w.ram_z_m - 0.0)) / kR;
+  ASSERT_LT(e_cyl, -1.0);
+  const double strains[3] = {e_cyl, e_bottom, e_ram};
+  double eta_p[3];
+  const law::Grain grain = GrainOf(o, kR);
+  const auto state = law::ComputeGrainState(law.parameters, grain, strains, 3, eta_p, VectorPow{});
+  const double f_cyl =
+      law::ContactForceFromEtaP(law.parameters, law.variant, state, strains[0], eta_p[0]);
+  EXPECT_GT(f_cyl, 0.0);
+  EXPECT_EQ(system.loads().cylinder_radial_force_N, f_cyl);
+  EXPECT_EQ(system.theta()[0], state.theta);
+  EXPECT_EQ(system.tau()[0], state.tau);
+}
+
 TEST(DemKernel, MomentumIsConservedWithoutWalls) {
   Random rng(7);
   const int n = 300;

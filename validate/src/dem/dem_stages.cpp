@@ -82,7 +82,8 @@ class DieCompactionStage final : public engine::StageKind {
  public:
   std::string name() const override { return "validate.die_compaction"; }
   // 2: one-pass pair list, SIMD pow (results differ from version 1 in the last bits).
-  int version() const override { return 2; }
+  // 3: torques from the pair's n x F kept in float (results differ from 2 in the last bits).
+  int version() const override { return 3; }
   std::string doc() const override {
     return "DEM die compaction with the multipoint law: random loose packing in a cylindrical die, "
            "ram loading to max_axial_stress_Pa and unloading; time series of stresses and density, "

@@ -64,6 +64,19 @@ inline Vec3 CoulombSpring(float* spring, Vec3 n, Vec3 v_t, double dt, double k_t
   return f;
 }
 
+// Shortcuts for the walls of grains far from them: decide "the grain's surface is farther than
+// reach_m from the wall" without the sqrt and division of the exact contact strain, and only
+// when the exact strain would be clearly beyond it too (a margin of 1e-9 relative, far above
+// rounding), so that every decision equals the exact one.
+inline bool FartherThan(double distance_m, double reach_m) {
+  return distance_m > reach_m * (1.0 + 1e-9);
+}
+// The same for the cylinder, from rho^2 = x^2 + y^2 of the grain centre.
+inline bool FartherFromCylinderThan(double rho2_m2, double die_radius_m, double reach_m) {
+  const double inner = die_radius_m - reach_m * (1.0 + 1e-9);
+  return inner > 0.0 && rho2_m2 < inner * inner * (1.0 - 1e-12);
+}
+
 }  // namespace
 
 std::string ToString(Friction friction) {
@@ -294,7 +307,6 @@ void System::BuildNeighbours(int threads) {
   pair_offsets_.swap(offsets);
   pair_j_.swap(pair_j);
   upper_offsets_.swap(upper_offsets);
-  upper_partner_.swap(upper_partner);
   upper_pair_.swap(upper_pair);
   strain_max_.swap(strain_max);
   spring_x_.swap(spring_x);
@@ -302,8 +314,10 @@ void System::BuildNeighbours(int threads) {
   spring_z_.swap(spring_z);
   slots_.assign(4 * pairs, 0.0);
   slots_.shrink_to_fit();
-  inv_distance_.assign(pairs, 0.0);
-  inv_distance_.shrink_to_fit();
+  for (auto* v : {&torque_x_, &torque_y_, &torque_z_}) {
+    v->assign(pairs, 0.0f);
+    v->shrink_to_fit();
+  }
   x0_.resize(n);
   y0_.resize(n);
   z0_.resize(n);
@@ -388,39 +402,71 @@ void System::Pass1(int threads) {
         for (auto* v : {&strain, &eta, &eta_p, &force}) v->resize(entries);
         dest.resize(entries);
       }
-      std::fill(strain.begin(), strain.begin() + static_cast<std::ptrdiff_t>(entries), kUnused);
       for (int q = 0; q < kLanes; ++q) radius[q] = q < used ? radius_[i_begin + q] : 1.0;
-      for (int q = 0; q < used; ++q) {
-        const int i = i_begin + q;
-        std::size_t e = static_cast<std::size_t>(q);
-        for (std::uint32_t u = upper_offsets_[i]; u < upper_offsets_[i + 1]; ++u, e += kLanes) {
-          strain[e] = slots_[4 * upper_pair_[u] + 0];
-          dest[e] = 4 * upper_pair_[u] + 2;
+      // Fills the chunk's rows and evaluates the law. With shortcuts, a wall more than a grain
+      // diameter from the centre (eps < -1) is left out (its row -inf) without forming its
+      // strain: exact as long as beta theta < 1 (then eta = eps_eff + beta theta < 0, and
+      // eps_eff <= eps); otherwise the chunk is evaluated again with every wall.
+      auto evaluate = [&](bool shortcuts) {
+        std::fill(strain.begin(), strain.begin() + static_cast<std::ptrdiff_t>(entries), kUnused);
+        bool skipped_any = false;
+        std::array<bool, kLanes> skipped{};
+        for (int q = 0; q < used; ++q) {
+          const int i = i_begin + q;
+          std::size_t e = static_cast<std::size_t>(q);
+          for (std::uint32_t u = upper_offsets_[i]; u < upper_offsets_[i + 1]; ++u, e += kLanes) {
+            strain[e] = slots_[4 * upper_pair_[u] + 0];
+            dest[e] = 4 * upper_pair_[u] + 2;
+          }
+          for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k, e += kLanes) {
+            strain[e] = slots_[4 * k + 0];
+            dest[e] = 4 * k + 1;
+          }
+          const double xi = x_[i], yi = y_[i], zi = z_[i], ri = radius_[i];
+          auto wall = [&](int w, double distance_m) {
+            const double eps = (ri - distance_m) / ri;
+            max_strain = std::max(max_strain, eps);
+            float& stored = wall_strain_max_[i * kWalls + w];
+            stored = UpdatedStrainMax(eps, stored);
+            strain[static_cast<std::size_t>(contact_rows + w) * kLanes + q] =
+                EffectiveStrain(eps, stored);
+          };
+          const double diameter = 2.0 * ri;
+          bool far = false;
+          if (walls_.cylinder) {
+            const double rho2 = xi * xi + yi * yi;
+            if (shortcuts && FartherFromCylinderThan(rho2, walls_.cylinder_radius_m, diameter))
+              far = true;
+            else
+              wall(kCylinder, walls_.cylinder_radius_m - std::sqrt(rho2));
+          }
+          if (walls_.bottom) {
+            if (shortcuts && FartherThan(zi - walls_.bottom_z_m, diameter))
+              far = true;
+            else
+              wall(kBottom, zi - walls_.bottom_z_m);
+          }
+          if (walls_.ram) {
+            if (shortcuts && FartherThan(walls_.ram_z_m - zi, diameter))
+              far = true;
+            else
+              wall(kRam, walls_.ram_z_m - zi);
+          }
+          skipped[q] = far;
+          skipped_any = skipped_any || far;
         }
-        for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k, e += kLanes) {
-          strain[e] = slots_[4 * k + 0];
-          dest[e] = 4 * k + 1;
-        }
-        const double xi = x_[i], yi = y_[i], zi = z_[i], ri = radius_[i];
-        auto wall = [&](int w, double distance_m) {
-          const double eps = (ri - distance_m) / ri;
-          max_strain = std::max(max_strain, eps);
-          float& stored = wall_strain_max_[i * kWalls + w];
-          stored = UpdatedStrainMax(eps, stored);
-          strain[static_cast<std::size_t>(contact_rows + w) * kLanes + q] =
-              EffectiveStrain(eps, stored);
-        };
-        if (walls_.cylinder)
-          wall(kCylinder, walls_.cylinder_radius_m - std::sqrt(xi * xi + yi * yi));
-        if (walls_.bottom) wall(kBottom, zi - walls_.bottom_z_m);
-        if (walls_.ram) wall(kRam, walls_.ram_z_m - zi);
-      }
-      detail::GrainLawLanes(
-          detail::LawLanesInput{&law_.parameters, law_.variant, bulk_modulus_Pa_,
-                                options_.youngs_modulus_Pa, options_.poisson_ratio, radius.data(),
-                                rows, strain.data()},
-          detail::LawLanesOutput{theta.data(), tau.data(), sum_eta_p.data(), pressure.data(),
-                                 eta.data(), eta_p.data(), force.data()});
+        detail::GrainLawLanes(
+            detail::LawLanesInput{&law_.parameters, law_.variant, bulk_modulus_Pa_,
+                                  options_.youngs_modulus_Pa, options_.poisson_ratio,
+                                  radius.data(), rows, strain.data()},
+            detail::LawLanesOutput{theta.data(), tau.data(), sum_eta_p.data(), pressure.data(),
+                                   eta.data(), eta_p.data(), force.data()});
+        if (skipped_any)
+          for (int q = 0; q < used; ++q)
+            if (skipped[q] && !(law_.parameters.beta * theta[q] < 0.999)) return false;
+        return true;
+      };
+      if (!evaluate(true)) evaluate(false);
       for (int q = 0; q < used; ++q) {
         const int i = i_begin + q;
         for (int j = 0; j < contacts[q]; ++j) {
@@ -459,8 +505,9 @@ void System::Pass2(int threads, double dt_s) {
                                         dt_s,
                                         options_.friction == Friction::kCoulomb};
   const detail::PairGrains grains = PairGrainArrays();
-  const detail::PairSlots slots{slots_.data(), inv_distance_.data(), spring_x_.data(),
-                                spring_y_.data(), spring_z_.data()};
+  const detail::PairSlots slots{slots_.data(),    torque_x_.data(), torque_y_.data(),
+                                torque_z_.data(), spring_x_.data(), spring_y_.data(),
+                                spring_z_.data()};
   const int blocks = (n + kBlock - 1) / kBlock;
 #pragma omp parallel num_threads(threads)
   {
@@ -492,11 +539,11 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
   const int blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::array<double, 3>> block_loads(blocks, {0.0, 0.0, 0.0});
   double max_k_over_m = 0.0;
-  const double *x = x_.data(), *y = y_.data(), *z = z_.data(), *slots = slots_.data();
-  const double* inv_distance = inv_distance_.data();
+  const double* slots = slots_.data();
+  const float *torque_x = torque_x_.data(), *torque_y = torque_y_.data(),
+              *torque_z = torque_z_.data();
   const std::uint32_t *upper_offsets = upper_offsets_.data(), *upper_pair = upper_pair_.data();
-  const std::uint32_t *upper_partner = upper_partner_.data(), *pair_offsets = pair_offsets_.data();
-  const std::uint32_t* pair_j = pair_j_.data();
+  const std::uint32_t* pair_offsets = pair_offsets_.data();
 #pragma omp parallel for schedule(static) num_threads(threads) reduction(max : max_k_over_m)
   for (int b = 0; b < blocks; ++b) {
     std::array<double, 3> loads{0.0, 0.0, 0.0};
@@ -507,36 +554,30 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
       double k_sum = 0.0;
       const Vec3 xc{x_[c], y_[c], z_[c]}, vc{vx_[c], vy_[c], vz_[c]}, wc{wx_[c], wy_[c], wz_[c]};
       const double rc = radius_[c];
-      // Pair (a, c), a < c: c gets -f_a and the torque r_c n x f_a = (r_c / |d|) d x f_a,
-      // d = x_c - x_a (the pair's own vector, as pass 2 formed it).
+      // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair (c, j),
+      // c < j: c gets F and r_c n x F (pass 2 stored n x F).
       double fx = force.x, fy = force.y, fz = force.z, gx = 0.0, gy = 0.0, gz = 0.0;
       for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
-        const double* slot = slots + 4 * upper_pair[u];
+        const std::uint32_t k = upper_pair[u];
+        const double* slot = slots + 4 * k;
         if (!(slot[3] > 0.0)) continue;  // no force in this pair
-        const std::uint32_t a = upper_partner[u];
-        const double dx = xc.x - x[a], dy = xc.y - y[a], dz = xc.z - z[a];
-        const double s = inv_distance[upper_pair[u]];
         fx -= slot[0];
         fy -= slot[1];
         fz -= slot[2];
-        gx += s * (dy * slot[2] - dz * slot[1]);
-        gy += s * (dz * slot[0] - dx * slot[2]);
-        gz += s * (dx * slot[1] - dy * slot[0]);
+        gx += torque_x[k];
+        gy += torque_y[k];
+        gz += torque_z[k];
         k_sum += slot[3];
       }
-      // Pair (c, j), c < j: c gets f_a and the torque r_c n x f_a, d = x_j - x_c.
       for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
         const double* slot = slots + 4 * k;
         if (!(slot[3] > 0.0)) continue;
-        const std::uint32_t j = pair_j[k];
-        const double dx = x[j] - xc.x, dy = y[j] - xc.y, dz = z[j] - xc.z;
-        const double s = inv_distance[k];
         fx += slot[0];
         fy += slot[1];
         fz += slot[2];
-        gx += s * (dy * slot[2] - dz * slot[1]);
-        gy += s * (dz * slot[0] - dx * slot[2]);
-        gz += s * (dx * slot[1] - dy * slot[0]);
+        gx += torque_x[k];
+        gy += torque_y[k];
+        gz += torque_z[k];
         k_sum += slot[3];
       }
       force = Vec3{fx, fy, fz};
@@ -596,17 +637,37 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
         spring[0] = spring[1] = spring[2] = 0.0f;
         return true;
       };
+      // Most grains are far from every wall: the shortcut (no sqrt, no division) takes the
+      // same decision as out_of_reach whenever the surface is beyond the bulging reach.
+      const double reach = rc * (1.0 + std::max(0.0, beta * theta_c));
+      auto far = [&](int w) {
+        float* spring = &wall_spring_[3 * (c * kWalls + w)];
+        spring[0] = spring[1] = spring[2] = 0.0f;
+      };
       if (walls_.cylinder) {
-        const double rho = std::sqrt(xc.x * xc.x + xc.y * xc.y);
-        if (rho > 0.0 && !out_of_reach(kCylinder, walls_.cylinder_radius_m - rho))
-          wall(kCylinder, walls_.cylinder_radius_m - rho, Vec3{xc.x / rho, xc.y / rho, 0.0},
-               Vec3{0.0, 0.0, 0.0});
+        const double rho2 = xc.x * xc.x + xc.y * xc.y;
+        if (FartherFromCylinderThan(rho2, walls_.cylinder_radius_m, reach)) {
+          far(kCylinder);
+        } else {
+          const double rho = std::sqrt(rho2);
+          if (rho > 0.0 && !out_of_reach(kCylinder, walls_.cylinder_radius_m - rho))
+            wall(kCylinder, walls_.cylinder_radius_m - rho, Vec3{xc.x / rho, xc.y / rho, 0.0},
+                 Vec3{0.0, 0.0, 0.0});
+        }
       }
-      if (walls_.bottom && !out_of_reach(kBottom, xc.z - walls_.bottom_z_m))
-        wall(kBottom, xc.z - walls_.bottom_z_m, Vec3{0.0, 0.0, -1.0}, Vec3{0.0, 0.0, 0.0});
-      if (walls_.ram && !out_of_reach(kRam, walls_.ram_z_m - xc.z))
-        wall(kRam, walls_.ram_z_m - xc.z, Vec3{0.0, 0.0, 1.0},
-             Vec3{0.0, 0.0, walls_.ram_velocity_m_per_s});
+      if (walls_.bottom) {
+        if (FartherThan(xc.z - walls_.bottom_z_m, reach))
+          far(kBottom);
+        else if (!out_of_reach(kBottom, xc.z - walls_.bottom_z_m))
+          wall(kBottom, xc.z - walls_.bottom_z_m, Vec3{0.0, 0.0, -1.0}, Vec3{0.0, 0.0, 0.0});
+      }
+      if (walls_.ram) {
+        if (FartherThan(walls_.ram_z_m - xc.z, reach))
+          far(kRam);
+        else if (!out_of_reach(kRam, walls_.ram_z_m - xc.z))
+          wall(kRam, walls_.ram_z_m - xc.z, Vec3{0.0, 0.0, 1.0},
+               Vec3{0.0, 0.0, walls_.ram_velocity_m_per_s});
+      }
       fx_[c] = force.x;
       fy_[c] = force.y;
       fz_[c] = force.z;
@@ -742,12 +803,12 @@ std::size_t System::MemoryBytes() const {
   for (const auto* v :
        {&x_,           &y_,     &z_,   &vx_,       &vy_,        &vz_,     &wx_,
         &wy_,          &wz_,    &fx_,  &fy_,       &fz_,        &radius_, &inv_mass_,
-        &inv_inertia_, &theta_, &tau_, &pressure_, &sum_eta_p_, &slots_,  &inv_distance_})
+        &inv_inertia_, &theta_, &tau_, &pressure_, &sum_eta_p_, &slots_})
     bytes += v->capacity() * sizeof(double);
   for (const auto* v : {&x0_, &y0_, &z0_, &wall_strain_max_, &wall_spring_, &strain_max_,
-                        &spring_x_, &spring_y_, &spring_z_})
+                        &spring_x_, &spring_y_, &spring_z_, &torque_x_, &torque_y_, &torque_z_})
     bytes += v->capacity() * sizeof(float);
-  for (const auto* v : {&pair_offsets_, &pair_j_, &upper_offsets_, &upper_pair_, &upper_partner_})
+  for (const auto* v : {&pair_offsets_, &pair_j_, &upper_offsets_, &upper_pair_})
     bytes += v->capacity() * sizeof(std::uint32_t);
   return bytes;
 }

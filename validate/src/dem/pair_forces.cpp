@@ -27,11 +27,13 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
   const double *x = g.x, *y = g.y, *z = g.z, *vx = g.vx, *vy = g.vy, *vz = g.vz;
   const double *wx = g.wx, *wy = g.wy, *wz = g.wz, *radius = g.radius, *inv_mass = g.inv_mass;
   const double* theta = g.theta;
-  double *slot = s.slot, *inv_distance = s.inv_distance;
+  double* slot = s.slot;
+  float *torque_x = s.torque_x, *torque_y = s.torque_y, *torque_z = s.torque_z;
   float *spring_x = s.spring_x, *spring_y = s.spring_y, *spring_z = s.spring_z;
   const std::int64_t count = static_cast<std::int64_t>(end) - begin;
   const std::uint32_t* upper_here = upper + begin;
-  double *out = slot + 4 * static_cast<std::int64_t>(begin), *out_inv = inv_distance + begin;
+  double* out = slot + 4 * static_cast<std::int64_t>(begin);
+  float *tx_here = torque_x + begin, *ty_here = torque_y + begin, *tz_here = torque_z + begin;
   float *sx_here = spring_x + begin, *sy_here = spring_y + begin, *sz_here = spring_z + begin;
 #pragma omp simd
   for (std::int64_t p = 0; p < count; ++p) {
@@ -106,12 +108,15 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
       ftz = c_t * vtz;
       sx_here[p] = sy_here[p] = sz_here[p] = 0.0f;
     }
-    // Force on a (c gets the opposite).
-    out[4 * p + 0] = active ? ftx - f_normal * nx : 0.0;
-    out[4 * p + 1] = active ? fty - f_normal * ny : 0.0;
-    out[4 * p + 2] = active ? ftz - f_normal * nz : 0.0;
+    // Force on a (c gets the opposite), and the torque arm n x F of both grains.
+    const double fax = ftx - f_normal * nx, fay = fty - f_normal * ny, faz = ftz - f_normal * nz;
+    out[4 * p + 0] = active ? fax : 0.0;
+    out[4 * p + 1] = active ? fay : 0.0;
+    out[4 * p + 2] = active ? faz : 0.0;
     out[4 * p + 3] = active ? k_n + k_t : 0.0;
-    out_inv[p] = active ? inv_dist : 0.0;
+    tx_here[p] = active ? static_cast<float>(ny * faz - nz * fay) : 0.0f;
+    ty_here[p] = active ? static_cast<float>(nz * fax - nx * faz) : 0.0f;
+    tz_here[p] = active ? static_cast<float>(nx * fay - ny * fax) : 0.0f;
   }
 }
 

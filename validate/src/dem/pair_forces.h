@@ -18,11 +18,15 @@ struct PairGrains {
 };
 
 // Per-pair arrays, indexed by pair k. On entry slot[4k..4k+3] = eps_eff, F_ji of the lower
-// grain, F_ji of the upper grain, eps; on exit slot[4k..4k+2] = force on the lower grain (N),
-// slot[4k+3] = contact stiffness k_n + k_t (N/m, 0: no force), inv_distance[k] = 1/distance
-// (1/m). spring_x/y/z: the Cundall-Strack spring (m), updated (zeroed without contact).
+// grain, F_ji of the upper grain, eps; on exit slot[4k..4k+2] = force F on the lower grain (N),
+// slot[4k+3] = contact stiffness k_n + k_t (N/m, 0: no force), and torque_x/y/z[k] = n x F
+// (N; n the unit normal from the lower to the upper grain): both grains' torque is their
+// radius times it (r_a n x F and r_c (-n) x (-F)). Only the tangential force contributes to
+// n x F, and it comes from a spring kept in float, so float loses nothing it had.
+// spring_x/y/z: the Cundall-Strack spring (m), updated (zeroed without contact).
 struct PairSlots {
-  double *slot, *inv_distance;
+  double* slot;
+  float *torque_x, *torque_y, *torque_z;
   float *spring_x, *spring_y, *spring_z;
 };
 

@@ -11,7 +11,8 @@
 //           (validate/src/dem/grain_law.h: theta, eta, eta^p of the chunk in one SIMD pow, tau,
 //           tau^m, pressure) -> F_ji of each contact into the pair's slot;
 //   pass 2 (per pair, SIMD, validate/src/dem/pair_forces.cpp): F_n = 1/2 (F_ji + F_ij) + Hertz,
-//           normal damping, friction with the pair's spring: force on the lower grain;
+//           normal damping, friction with the pair's spring: force F on the lower grain and
+//           the torque arm n x F (float) of both;
 //   pass 3 (per grain): gathers its pairs' forces and torques (upper pairs, then lower, in
 //           index order), adds walls (F_ai + Hertz, damping, friction), updates velocities;
 //   pass 4 (per grain): positions, and whether any grain has moved more than half the skin.
@@ -191,16 +192,18 @@ class System {
   std::vector<float> wall_spring_;  // [grain * kWalls + wall] * 3
   // Half neighbour list: pair k = (i, pair_j_[k]) with i < j for k in [pair_offsets_[i],
   // pair_offsets_[i+1]), j ascending; each pair holds its contact history once.
-  // upper_*: for grain j, the pairs (i, j) with i < j, i ascending (pair index and i).
+  // upper_*: for grain j, the pairs (i, j) with i < j, i ascending (their pair index).
   std::vector<std::uint32_t> pair_offsets_, pair_j_;
-  std::vector<std::uint32_t> upper_offsets_, upper_pair_, upper_partner_;
+  std::vector<std::uint32_t> upper_offsets_, upper_pair_;
   std::vector<float> strain_max_;
   std::vector<float> spring_x_, spring_y_, spring_z_;  // Cundall-Strack spring per pair (m)
   // Per pair and step, 4 numbers per pair together (pair_forces.h): pass 0 leaves eps_eff in
   // [0] and eps in [3], pass 1 F_ji of the lower grain in [1] and of the upper in [2]; pass 2
   // replaces them by the force on the lower grain [0..2] and the contact stiffness k_n + k_t
-  // [3] (0: no force), and 1/distance in inv_distance_; pass 3 gathers them per grain.
-  std::vector<double> slots_, inv_distance_;
+  // [3] (0: no force), and the torque arm n x F in torque_*_ (float: pair_forces.h); pass 3
+  // gathers them per grain.
+  std::vector<double> slots_;
+  std::vector<float> torque_x_, torque_y_, torque_z_;
   double list_margin_m_ = 0.0;  // reach + skin used at the last build
   double list_reach_ = 0.0;     // strain reach used at the last build
   double skin_m_ = 0.0;
