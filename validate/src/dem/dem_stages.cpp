@@ -587,9 +587,18 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
   dem::System system(options, dem::LawSetup{}, b.walls, std::move(b.x_m), std::move(b.y_m), std::move(b.z_m),
                      std::move(b.radius_m));
   system.Step(threads);  // warm-up: lists built, pages touched
+  const dem::PassSeconds before = system.pass_seconds();
   const auto start = std::chrono::steady_clock::now();
   for (int s = 0; s < steps; ++s) system.Step(threads);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const dem::PassSeconds& after = system.pass_seconds();
+  const double per = 1e9 / (static_cast<double>(steps) * grains);  // seconds -> ns per particle-step
+  const Json by_pass{{"neighbours", (after.neighbours - before.neighbours) * per},
+                     {"strains", (after.strains - before.strains) * per},
+                     {"law", (after.law - before.law) * per},
+                     {"pairs", (after.pairs - before.pairs) * per},
+                     {"grains", (after.grains - before.grains) * per},
+                     {"positions", (after.positions - before.positions) * per}};
   const dem::Measures m = system.Measure();
   const double ns = seconds * 1e9 / (static_cast<double>(steps) * grains);
   const std::int64_t rss = engine::PeakRssBytes();
@@ -600,6 +609,7 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
            {"steps", steps},
            {"threads", threads},
            {"ns_per_particle_step", ns},
+           {"ns_per_particle_step_by_pass", by_pass},
            {"peak_rss_bytes", rss},
            {"array_bytes_per_grain", static_cast<double>(system.MemoryBytes()) / grains},
            {"neighbour_rebuilds", system.rebuilds() - 1},

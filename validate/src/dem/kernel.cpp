@@ -1,10 +1,13 @@
 // DEM kernel: neighbour lists, the five passes of a step (the two per-pair ones in
 // pair_forces.cpp), measures. See dem.h for the model and the determinism rules.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <numeric>
 #include <sstream>
+
+#include <omp.h>
 
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/dem.h"
@@ -223,61 +226,56 @@ void System::BuildNeighbours(int threads) {
     for (int i = 0; i < n; ++i) cell_grain[fill[grain_cell[i]]++] = i;
   }
   const double reach = list_reach_, skin = skin_m_;
-  // Visits every j != i within the list cutoff of i, in cell order. The test is symmetric in
-  // i and j, so the half list and the upper lists describe the same pairs.
-  auto for_neighbours = [&](int i, auto&& visit) {
+  // One search per grain i for its partners j > i within the list cutoff (each pair once; the
+  // test is symmetric in i and j), collected per thread: OpenMP's static schedule gives each
+  // thread a contiguous range of i, so the thread buffers in thread order are the half list in
+  // grain order whatever the thread count. Partners ascending (insertion sort: ~4 per grain).
+  std::vector<std::uint64_t> lower_count(n + 1, 0);
+  const int teams = std::max(1, std::min(threads, n));
+  std::vector<std::vector<std::uint32_t>> found(teams);
+#pragma omp parallel for schedule(static) num_threads(teams)
+  for (int i = 0; i < n; ++i) {
+    std::vector<std::uint32_t>& mine = found[omp_get_thread_num()];
+    const std::size_t first = mine.size();
     const int c = grain_cell[i];
     const int ix = c % nx, iy = (c / nx) % ny, iz = c / (nx * ny);
+    const double xi = x_[i], yi = y_[i], zi = z_[i], ri = radius_[i];
     for (int kz = std::max(0, iz - 1); kz <= std::min(nz - 1, iz + 1); ++kz)
       for (int ky = std::max(0, iy - 1); ky <= std::min(ny - 1, iy + 1); ++ky)
         for (int kx = std::max(0, ix - 1); kx <= std::min(nx - 1, ix + 1); ++kx) {
           const int cc = (kz * ny + ky) * nx + kx;
           for (int q = cell_start[cc]; q < cell_start[cc + 1]; ++q) {
             const int j = cell_grain[q];
-            if (j == i) continue;
-            const double cut = (radius_[i] + radius_[j]) * (1.0 + reach) + skin;
-            const double dx = x_[j] - x_[i], dy = y_[j] - y_[i], dz = z_[j] - z_[i];
-            if (dx * dx + dy * dy + dz * dz < cut * cut) visit(j);
+            if (j <= i) continue;
+            const double cut = (ri + radius_[j]) * (1.0 + reach) + skin;
+            const double dx = x_[j] - xi, dy = y_[j] - yi, dz = z_[j] - zi;
+            if (dx * dx + dy * dy + dz * dz < cut * cut) mine.push_back(static_cast<std::uint32_t>(j));
           }
         }
-  };
-  std::vector<std::uint64_t> lower_count(n + 1, 0), upper_count(n + 1, 0);
-#pragma omp parallel for schedule(static) num_threads(threads)
-  for (int i = 0; i < n; ++i) {
-    std::uint64_t below = 0, above = 0;
-    for_neighbours(i, [&](int j) { ++(j > i ? above : below); });
-    lower_count[i + 1] = above;
-    upper_count[i + 1] = below;
+    for (std::size_t a = first + 1; a < mine.size(); ++a)
+      for (std::size_t b = a; b > first && mine[b - 1] > mine[b]; --b) std::swap(mine[b - 1], mine[b]);
+    lower_count[i + 1] = mine.size() - first;
   }
-  for (int i = 0; i < n; ++i) {
-    lower_count[i + 1] += lower_count[i];
-    upper_count[i + 1] += upper_count[i];
-  }
+  for (int i = 0; i < n; ++i) lower_count[i + 1] += lower_count[i];
   const std::uint64_t pairs = lower_count[n];
   // 32-bit indices, and 4 slot numbers per pair (4 k < 2^32).
   if (pairs >= (std::uint64_t{1} << 30))
     throw TaskError("dem: " + std::to_string(pairs) +
                     " neighbour pairs exceed the 32-bit list index (2^30)");
-  MPDEM_ASSERT(upper_count[n] == pairs, "neighbour search is not symmetric");
   std::vector<std::uint32_t> offsets(lower_count.begin(), lower_count.end());
-  std::vector<std::uint32_t> upper_offsets(upper_count.begin(), upper_count.end());
-  std::vector<std::uint32_t> pair_j(pairs), upper_partner(pairs), upper_pair(pairs);
+  std::vector<std::uint32_t> pair_j;
+  pair_j.reserve(pairs);
+  for (auto& mine : found) {
+    pair_j.insert(pair_j.end(), mine.begin(), mine.end());
+    std::vector<std::uint32_t>().swap(mine);
+  }
+  MPDEM_ASSERT(pair_j.size() == pairs, "neighbour list size");
   std::vector<float> strain_max(pairs, 0.0f), spring_x(pairs, 0.0f), spring_y(pairs, 0.0f),
       spring_z(pairs, 0.0f);
+  // Carry the contact history over from the old list (both sorted by j).
+  if (!pair_offsets_.empty()) {
 #pragma omp parallel for schedule(static) num_threads(threads)
-  for (int i = 0; i < n; ++i) {
-    std::uint32_t e = offsets[i], u = upper_offsets[i];
-    for_neighbours(i, [&](int j) {
-      if (j > i)
-        pair_j[e++] = static_cast<std::uint32_t>(j);
-      else
-        upper_partner[u++] = static_cast<std::uint32_t>(j);
-    });
-    std::sort(pair_j.begin() + offsets[i], pair_j.begin() + offsets[i + 1]);
-    std::sort(upper_partner.begin() + upper_offsets[i],
-              upper_partner.begin() + upper_offsets[i + 1]);
-    // Carry the contact history over from the old list (both sorted by j).
-    if (!pair_offsets_.empty()) {
+    for (int i = 0; i < n; ++i) {
       std::uint32_t o = pair_offsets_[i];
       const std::uint32_t o_end = pair_offsets_[i + 1];
       for (std::uint32_t k = offsets[i]; k < offsets[i + 1]; ++k) {
@@ -291,17 +289,14 @@ void System::BuildNeighbours(int threads) {
       }
     }
   }
-  // Upper entries point at the pair in the lower grain's list.
-#pragma omp parallel for schedule(static) num_threads(threads)
-  for (int j = 0; j < n; ++j)
-    for (std::uint32_t u = upper_offsets[j]; u < upper_offsets[j + 1]; ++u) {
-      const std::uint32_t i = upper_partner[u];
-      const auto first = pair_j.begin() + offsets[i], last = pair_j.begin() + offsets[i + 1];
-      const auto it = std::lower_bound(first, last, static_cast<std::uint32_t>(j));
-      MPDEM_ASSERT(it != last && *it == static_cast<std::uint32_t>(j),
-                   "neighbour list is not symmetric");
-      upper_pair[u] = static_cast<std::uint32_t>(it - pair_j.begin());
-    }
+  // Upper lists: for grain j the pairs (i, j), i ascending - a scatter in pair order.
+  std::vector<std::uint32_t> upper_offsets(n + 1, 0), upper_pair(pairs);
+  for (std::uint64_t k = 0; k < pairs; ++k) ++upper_offsets[pair_j[k] + 1];
+  for (int j = 0; j < n; ++j) upper_offsets[j + 1] += upper_offsets[j];
+  {
+    std::vector<std::uint32_t> cursor(upper_offsets.begin(), upper_offsets.end() - 1);
+    for (std::uint32_t k = 0; k < pairs; ++k) upper_pair[cursor[pair_j[k]]++] = k;
+  }
   // Pairs whose partner dropped out of range lose their history: they are separated by more
   // than the skin, so neither force nor memory applies any more.
   pair_offsets_.swap(offsets);
@@ -723,13 +718,26 @@ void System::ComputeForces(int threads) {
 }
 
 void System::Step(int threads) {
+  using Clock = std::chrono::steady_clock;
+  auto mark = Clock::now();
+  auto lap = [&mark](double& seconds) {
+    const auto now = Clock::now();
+    seconds += std::chrono::duration<double>(now - mark).count();
+    mark = now;
+  };
   if (NeedsRebuild()) BuildNeighbours(threads);
+  lap(pass_seconds_.neighbours);
   const double dt = dt_s_;
   Pass0(threads);
+  lap(pass_seconds_.strains);
   Pass1(threads);
+  lap(pass_seconds_.law);
   Pass2(threads, dt);
+  lap(pass_seconds_.pairs);
   Pass3(threads, dt, true);
+  lap(pass_seconds_.grains);
   MovePositions(threads, dt);
+  lap(pass_seconds_.positions);
   walls_.ram_z_m += dt * walls_.ram_velocity_m_per_s;
   time_s_ += dt;
   ++steps_;

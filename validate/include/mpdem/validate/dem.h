@@ -116,6 +116,17 @@ struct Measures {
   double max_speed_m_per_s = 0.0;
 };
 
+// Wall-clock seconds spent in each part of Step() since the system was made (one clock read
+// per pass and step: negligible), for `mpdem bench dem` and profiling by users.
+struct PassSeconds {
+  double neighbours = 0.0;  // list rebuilds
+  double strains = 0.0;     // pass 0
+  double law = 0.0;         // pass 1 (including the pow)
+  double pairs = 0.0;       // pass 2
+  double grains = 0.0;      // pass 3 (sums, walls, velocities)
+  double positions = 0.0;   // pass 4
+};
+
 class System {
  public:
   System(Options options, LawSetup law, Walls walls, std::vector<double> x_m,
@@ -137,6 +148,7 @@ class System {
   const Walls& walls() const { return walls_; }
   const WallLoads& loads() const { return loads_; }
   double max_contact_strain() const { return max_contact_strain_; }  // over the whole run
+  const PassSeconds& pass_seconds() const { return pass_seconds_; }
 
   const std::vector<double>& x() const { return x_; }
   const std::vector<double>& y() const { return y_; }
@@ -216,6 +228,7 @@ class System {
   double max_stiffness_ratio_ = 0.0;  // max_i K_i / m_i of the last force evaluation
   std::int64_t steps_ = 0;
   std::int64_t rebuilds_ = 0;
+  PassSeconds pass_seconds_;
 };
 
 // Random loose packing in a cylinder: points placed at random (seeded, engine/random.h) in a

@@ -1,0 +1,18 @@
+# `mpdem bench dem` reports the issue's figures and where the time goes (a smoke test of the
+# JSON, not a timed assertion): the per-pass split adds up to at most the total.
+source "$(dirname "$0")/lib.sh" "$@"
+expect_exit 0 "$MPDEM" bench dem --grains 2000 --steps 20 --threads 2 --json
+for f in grains contacts ns_per_particle_step peak_rss_bytes array_bytes_per_grain; do
+  jq -e ".$f > 0" out > /dev/null || fail "bench dem: $f"
+done
+expect_eq 2000 "$(jq .grains out)" "grains"
+jq -e '.coordination >= 6' out > /dev/null || fail "bench dem: the packing is not dense"
+for p in neighbours strains law pairs grains positions; do
+  jq -e ".ns_per_particle_step_by_pass.$p >= 0" out > /dev/null || fail "bench dem: pass $p"
+done
+jq -e '([.ns_per_particle_step_by_pass[]] | add) <= .ns_per_particle_step * 1.0001' out \
+  > /dev/null || fail "bench dem: the passes take longer than the whole step"
+jq -e '.ns_per_particle_step_by_pass.law > 0 and .ns_per_particle_step_by_pass.pairs > 0' out \
+  > /dev/null || fail "bench dem: law and pair passes timed"
+expect_exit 2 "$MPDEM" bench dem --grains 0
+pass "bench dem"
