@@ -597,8 +597,7 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
                      {"strains", (after.strains - before.strains) * per},
                      {"law", (after.law - before.law) * per},
                      {"pairs", (after.pairs - before.pairs) * per},
-                     {"grains", (after.grains - before.grains) * per},
-                     {"positions", (after.positions - before.positions) * per}};
+                     {"grains", (after.grains - before.grains) * per}};
   const dem::Measures m = system.Measure();
   const double ns = seconds * 1e9 / (static_cast<double>(steps) * grains);
   const std::int64_t rss = engine::PeakRssBytes();

@@ -1,4 +1,4 @@
-// DEM kernel: neighbour lists, the five passes of a step (the two per-pair ones in
+// DEM kernel: neighbour lists, the four passes of a step (the two per-pair ones in
 // pair_forces.cpp), measures. See dem.h for the model and the determinism rules.
 #include <algorithm>
 #include <chrono>
@@ -539,7 +539,10 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
               *torque_z = torque_z_.data();
   const std::uint32_t *upper_offsets = upper_offsets_.data(), *upper_pair = upper_pair_.data();
   const std::uint32_t* pair_offsets = pair_offsets_.data();
-#pragma omp parallel for schedule(static) num_threads(threads) reduction(max : max_k_over_m)
+  const double moved_limit2 = 0.25 * skin_m_ * skin_m_;  // (skin / 2)^2
+  int moved = 0;
+#pragma omp parallel for schedule(static) num_threads(threads) \
+    reduction(max : max_k_over_m, moved)
   for (int b = 0; b < blocks; ++b) {
     std::array<double, 3> loads{0.0, 0.0, 0.0};
     const int i_end = std::min(n, (b + 1) * kBlock);
@@ -674,6 +677,13 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
         wx_[c] += dt_s * inv_inertia_[c] * torque.x;
         wy_[c] += dt_s * inv_inertia_[c] * torque.y;
         wz_[c] += dt_s * inv_inertia_[c] * torque.z;
+        // Positions in the same pass: no grain's pass 3 reads another grain's position (the
+        // torque arms are stored), so moving c now changes nothing but saves a sweep.
+        x_[c] += dt_s * vx_[c];
+        y_[c] += dt_s * vy_[c];
+        z_[c] += dt_s * vz_[c];
+        const double dx = x_[c] - x0_[c], dy = y_[c] - y0_[c], dz = z_[c] - z0_[c];
+        if (dx * dx + dy * dy + dz * dz > moved_limit2) moved = 1;
       }
     }
     block_loads[b] = loads;
@@ -686,22 +696,6 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
   }
   loads_ = totals;
   max_stiffness_ratio_ = max_k_over_m;
-}
-
-// Positions after the velocities (pass 3 reads neighbours' positions, so not in the same pass);
-// also tells whether any grain moved more than half the skin since the last build.
-void System::MovePositions(int threads, double dt_s) {
-  const int n = size();
-  const double limit2 = 0.25 * skin_m_ * skin_m_;
-  int moved = 0;
-#pragma omp parallel for schedule(static) num_threads(threads) reduction(max : moved)
-  for (int i = 0; i < n; ++i) {
-    x_[i] += dt_s * vx_[i];
-    y_[i] += dt_s * vy_[i];
-    z_[i] += dt_s * vz_[i];
-    const double dx = x_[i] - x0_[i], dy = y_[i] - y0_[i], dz = z_[i] - z0_[i];
-    if (dx * dx + dy * dy + dz * dz > limit2) moved = 1;
-  }
   moved_past_skin_ = moved_past_skin_ || moved != 0;
 }
 
@@ -734,10 +728,8 @@ void System::Step(int threads) {
   lap(pass_seconds_.law);
   Pass2(threads, dt);
   lap(pass_seconds_.pairs);
-  Pass3(threads, dt, true);
+  Pass3(threads, dt, true);  // also moves the grains
   lap(pass_seconds_.grains);
-  MovePositions(threads, dt);
-  lap(pass_seconds_.positions);
   walls_.ram_z_m += dt * walls_.ram_velocity_m_per_s;
   time_s_ += dt;
   ++steps_;

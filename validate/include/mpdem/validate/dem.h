@@ -3,7 +3,7 @@
 // Grains are spheres stored as a structure of arrays. Neighbours come from linked cells with
 // a Verlet skin (rebuilt when a grain has moved more than half the skin) in a half list: each
 // pair (i < j) is stored once, with its contact history (largest strain, tangential spring),
-// and every grain also lists the pairs where it is the upper index. A step is five passes,
+// and every grain also lists the pairs where it is the upper index. A step is four passes,
 // each writing only what it owns, so results are bitwise identical for any thread count:
 //   pass 0 (per pair, SIMD): contact strain, memory of the largest strain, eps_eff;
 //   pass 1 (per grain, 16 at once): their contact strains (partners ascending, then walls),
@@ -14,8 +14,9 @@
 //           normal damping, friction with the pair's spring: force F on the lower grain and
 //           the torque arm n x F (float) of both;
 //   pass 3 (per grain): gathers its pairs' forces and torques (upper pairs, then lower, in
-//           index order), adds walls (F_ai + Hertz, damping, friction), updates velocities;
-//   pass 4 (per grain): positions, and whether any grain has moved more than half the skin.
+//           index order), adds walls (F_ai + Hertz, damping, friction), updates velocities,
+//           then the position (no pass 3 reads another grain's position), and whether any
+//           grain has moved more than half the skin.
 // Wall totals are summed in fixed blocks of grains, then the blocks in order.
 // The SIMD passes are compiled for AVX-512, AVX2 and baseline x86-64 without FMA contraction,
 // so every variant gives the same bits; eta^p and tau^m come from glibc's libmvec pow (within
@@ -123,8 +124,7 @@ struct PassSeconds {
   double strains = 0.0;     // pass 0
   double law = 0.0;         // pass 1 (including the pow)
   double pairs = 0.0;       // pass 2
-  double grains = 0.0;      // pass 3 (sums, walls, velocities)
-  double positions = 0.0;   // pass 4
+  double grains = 0.0;      // pass 3 (sums, walls, velocities, positions)
 };
 
 class System {
@@ -184,7 +184,6 @@ class System {
   void Pass1(int threads);
   void Pass2(int threads, double dt_s);
   void Pass3(int threads, double dt_s, bool integrate);
-  void MovePositions(int threads, double dt_s);
   double EffectiveStrain(double strain, float strain_max) const;
 
   Options options_;
