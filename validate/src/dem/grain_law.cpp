@@ -12,7 +12,12 @@ constexpr int kL = kLawLanes;
 
 __attribute__((always_inline)) inline void LawBody(const LawLanesInput& in,
                                                    const LawLanesOutput& out) {
-  const law::Parameters<double>& lp = *in.parameters;
+  // Local copies: stores through the output pointers could alias the inputs, which would keep
+  // GCC from vectorising the lane loops.
+  const law::Parameters<double> lp = *in.parameters;
+  const double bulk = in.bulk_modulus_Pa, youngs = in.youngs_modulus_Pa, poisson = in.poisson_ratio;
+  double radius[kL];
+  for (int q = 0; q < kL; ++q) radius[q] = in.radius_m[q];
   const double beta = lp.beta;
   const int rows = in.rows;
   const double* strain = in.strain;
@@ -44,18 +49,23 @@ __attribute__((always_inline)) inline void LawBody(const LawLanesInput& in,
   VectorPow{}(tau_pow_m, kL, lp.m);
 #pragma omp simd
   for (int q = 0; q < kL; ++q) {
-    const law::Grain grain{in.radius_m[q], in.bulk_modulus_Pa, in.youngs_modulus_Pa,
-                           in.poisson_ratio};
+    const law::Grain grain{radius[q], bulk, youngs, poisson};
     pressure[q] = law::GrainPressure(lp, grain, tau[q], tau_pow_m[q]);
   }
-  const law::Variant variant = in.variant;
-  for (int j = 0; j < rows; ++j)
+  // The variant as a constant in each loop, so that its test folds away.
+  auto forces = [&](law::Variant variant) {
+    for (int j = 0; j < rows; ++j)
 #pragma omp simd
-    for (int q = 0; q < kL; ++q) {
-      const law::GrainState<double> state{theta[q], tau[q], sum_eta_p[q], pressure[q]};
-      force[j * kL + q] =
-          law::ContactForceFromEtaP(lp, variant, state, strain[j * kL + q], eta_p[j * kL + q]);
-    }
+      for (int q = 0; q < kL; ++q) {
+        const law::GrainState<double> state{theta[q], tau[q], sum_eta_p[q], pressure[q]};
+        force[j * kL + q] =
+            law::ContactForceFromEtaP(lp, variant, state, strain[j * kL + q], eta_p[j * kL + q]);
+      }
+  };
+  if (in.variant == law::Variant::kSeed)
+    forces(law::Variant::kSeed);
+  else
+    forces(law::Variant::kVariational);
 #pragma omp simd
   for (int q = 0; q < kL; ++q) {
     out.theta[q] = theta[q];
