@@ -20,5 +20,6 @@ endif()
 # in every clone: no FMA contraction; no errno or trap semantics on sqrt/div, which only block
 # vectorisation (the IEEE results do not change).
 set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/pair_forces.cpp
-                    ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/grain_law.cpp APPEND PROPERTY
+                    ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/grain_law.cpp
+                    ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/wall_forces.cpp APPEND PROPERTY
              COMPILE_OPTIONS -ffp-contract=off -fno-math-errno -fno-trapping-math)

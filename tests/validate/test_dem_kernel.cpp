@@ -9,6 +9,7 @@
 
 #include "dem/grain_law.h"
 #include "dem/pair_forces.h"
+#include "dem/wall_forces.h"
 #include "mpdem/calibrate/multipoint_law.h"
 #include "mpdem/engine/random.h"
 #include "mpdem/validate/dem.h"
@@ -27,6 +28,18 @@ std::uint64_t BitsOf(double v) {
   std::uint64_t b;
   std::memcpy(&b, &v, sizeof b);
   return b;
+}
+
+// Random velocities (m/s) and spins (rad/s) of grain i, for the kernel-variant tests.
+void RandomVelocities(Random& rng, int i, std::vector<double>& vx, std::vector<double>& vy,
+                      std::vector<double>& vz, std::vector<double>& wx, std::vector<double>& wy,
+                      std::vector<double>& wz) {
+  vx[i] = rng.Uniform(-0.1, 0.1);
+  vy[i] = rng.Uniform(-0.1, 0.1);
+  vz[i] = rng.Uniform(-0.1, 0.1);
+  wx[i] = rng.Uniform(-100, 100);
+  wy[i] = rng.Uniform(-100, 100);
+  wz[i] = rng.Uniform(-100, 100);
 }
 
 Walls NoWalls() {
@@ -155,12 +168,7 @@ TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
     x[i] = rng.Uniform(0, 4 * kR);
     y[i] = rng.Uniform(0, 4 * kR);
     z[i] = rng.Uniform(0, 4 * kR);
-    vx[i] = rng.Uniform(-0.1, 0.1);
-    vy[i] = rng.Uniform(-0.1, 0.1);
-    vz[i] = rng.Uniform(-0.1, 0.1);
-    wx[i] = rng.Uniform(-100, 100);
-    wy[i] = rng.Uniform(-100, 100);
-    wz[i] = rng.Uniform(-100, 100);
+    RandomVelocities(rng, i, vx, vy, vz, wx, wy, wz);
     radius[i] = kR * (i % 3 == 0 ? 1.0 : rng.Uniform(0.9, 1.1));
     inv_mass[i] = 1.0 / (1560 * 4.0 / 3.0 * M_PI * std::pow(radius[i], 3));
     theta[i] = rng.Uniform(0.0, 0.3);
@@ -305,6 +313,89 @@ TEST(DemKernel, GrainLawLanesAreTheLawGrainByGrain) {
                             results[0].size() * sizeof(double)),
                 0)
           << "variant " << v;
+  }
+}
+
+// Pass 3's wall contacts, one per SIMD lane: every compiled variant gives the same bits, for
+// Coulomb friction (springs rotated, sliding and sticking) and drag; inactive contacts clear
+// their springs.
+TEST(DemKernel, WallForceVariantsGiveTheSameBits) {
+  Random rng(31);
+  const int grains = 40;
+  std::vector<double> radius(grains), theta(grains), tau(grains), sum_eta_p(grains),
+      pressure(grains), inv_mass(grains), vx(grains), vy(grains), vz(grains), wx(grains),
+      wy(grains), wz(grains);
+  std::vector<float> strain_max(3 * grains), springs(9 * grains);
+  for (int i = 0; i < grains; ++i) {
+    radius[i] = kR * rng.Uniform(0.9, 1.1);
+    theta[i] = rng.Uniform(0.0, 0.4);
+    tau[i] = rng.Uniform(0.0, 0.3);
+    sum_eta_p[i] = rng.Uniform(0.0, 2.0);
+    pressure[i] = rng.Uniform(0.0, 50.0);
+    inv_mass[i] = 1.0 / (1560 * 4.0 / 3.0 * M_PI * std::pow(radius[i], 3));
+    RandomVelocities(rng, i, vx, vy, vz, wx, wy, wz);
+    for (int w = 0; w < 3; ++w) {
+      strain_max[3 * i + w] = i % 3 == 0 ? 0.0f : static_cast<float>(rng.Uniform(0.0, 0.2));
+      for (int d = 0; d < 3; ++d)
+        springs[9 * i + 3 * w + d] =
+            i % 4 == 0 ? 0.0f : static_cast<float>(rng.Uniform(-2e-6, 2e-6));
+    }
+  }
+  for (bool coulomb : {true, false}) {
+    for (law::Variant law_variant : {law::Variant::kSeed, law::Variant::kVariational}) {
+      const detail::WallConstants constants{law::Parameters<double>{0.056, 0.37, 1.33, 0.05, 1.0},
+                                            law_variant, 5e9 / (3 * (1 - 0.8)), 5e9, 0.4, 10.0,
+                                            2.0 * 0.6 / 1.6, 0.3, 0.3, 1e-3, 2.7, 0.1, 1e-7,
+                                            coulomb};
+      std::vector<std::vector<double>> out;
+      std::vector<std::vector<float>> spring_out;
+      for (int v = 0; v < detail::AvailablePairVariants(); ++v) {
+        std::vector<float> sp = springs;
+        const detail::WallGrains g{radius.data(), theta.data(), tau.data(), sum_eta_p.data(),
+                                   pressure.data(), inv_mass.data(), vx.data(), vy.data(),
+                                   vz.data(), wx.data(), wy.data(), wz.data(),
+                                   strain_max.data(), sp.data()};
+        detail::WallContacts contacts;
+        Random pick(5);
+        for (int i = 0; i < grains; ++i)
+          for (int w = 0; w < 3; ++w) {
+            if (w == 2 && i % 2) continue;
+            const double d = radius[i] * pick.Uniform(0.7, 1.08);  // some out of contact
+            const double a = pick.Uniform(0.0, 6.28);
+            if (w == 0)
+              contacts.Add(i, w, d, std::cos(a), std::sin(a), 0.0, 0.0);
+            else
+              contacts.Add(i, w, d, 0.0, 0.0, w == 1 ? -1.0 : 1.0, w == 2 ? -0.05 : 0.0);
+          }
+        detail::WallForcesVariant(v, constants, g, contacts);
+        std::vector<double> all;
+        for (const auto* a : {&contacts.active, &contacts.fx, &contacts.fy, &contacts.fz,
+                              &contacts.tx, &contacts.ty, &contacts.tz, &contacts.stiffness,
+                              &contacts.normal_force})
+          all.insert(all.end(), a->begin(), a->end());
+        out.push_back(all);
+        spring_out.push_back(sp);
+        int active = 0;
+        for (std::size_t q = 0; q < contacts.size(); ++q) {
+          active += contacts.active[q] > 0.0;
+          if (!(contacts.active[q] > 0.0))
+            for (int d = 0; d < 3; ++d)
+              EXPECT_EQ(sp[9 * contacts.grain[q] + 3 * contacts.wall[q] + d], 0.0f);
+          else
+            EXPECT_GE(contacts.normal_force[q], 0.0);
+        }
+        EXPECT_GT(active, 10);
+        EXPECT_LT(active, static_cast<int>(contacts.size()));
+      }
+      for (std::size_t v = 1; v < out.size(); ++v) {
+        EXPECT_EQ(std::memcmp(out[v].data(), out[0].data(), out[0].size() * sizeof(double)), 0)
+            << "variant " << v << " coulomb " << coulomb;
+        EXPECT_EQ(std::memcmp(spring_out[v].data(), spring_out[0].data(),
+                              spring_out[0].size() * sizeof(float)),
+                  0)
+            << "variant " << v;
+      }
+    }
   }
 }
 

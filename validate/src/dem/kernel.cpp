@@ -14,6 +14,7 @@
 #include "mpdem/validate/vector_pow.h"
 #include "grain_law.h"
 #include "pair_forces.h"
+#include "wall_forces.h"
 
 namespace mpdem::validate::dem {
 namespace {
@@ -530,7 +531,6 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
   const double floor = options_.eta_floor, n_exp = stiffness_exponent_;
   const double gravity = options_.gravity_m_per_s2, mass_scaling = options_.mass_scaling;
   const double beta = lp.beta;
-  const VectorPow pow_batch;
   const int blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::array<double, 3>> block_loads(blocks, {0.0, 0.0, 0.0});
   double max_k_over_m = 0.0;
@@ -541,152 +541,152 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
   const std::uint32_t* pair_offsets = pair_offsets_.data();
   const double moved_limit2 = 0.25 * skin_m_ * skin_m_;  // (skin / 2)^2
   int moved = 0;
-#pragma omp parallel for schedule(static) num_threads(threads) \
-    reduction(max : max_k_over_m, moved)
-  for (int b = 0; b < blocks; ++b) {
-    std::array<double, 3> loads{0.0, 0.0, 0.0};
-    const int i_end = std::min(n, (b + 1) * kBlock);
-    for (int c = b * kBlock; c < i_end; ++c) {
-      Vec3 force{0.0, 0.0, -gravity / (inv_mass_[c] * mass_scaling)};
-      Vec3 torque{0.0, 0.0, 0.0};
-      double k_sum = 0.0;
-      const Vec3 xc{x_[c], y_[c], z_[c]}, vc{vx_[c], vy_[c], vz_[c]}, wc{wx_[c], wy_[c], wz_[c]};
-      const double rc = radius_[c];
-      // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair (c, j),
-      // c < j: c gets F and r_c n x F (pass 2 stored n x F).
-      double fx = force.x, fy = force.y, fz = force.z, gx = 0.0, gy = 0.0, gz = 0.0;
-      for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
-        const std::uint32_t k = upper_pair[u];
-        const double* slot = slots + 4 * k;
-        if (!(slot[3] > 0.0)) continue;  // no force in this pair
-        fx -= slot[0];
-        fy -= slot[1];
-        fz -= slot[2];
-        gx += torque_x[k];
-        gy += torque_y[k];
-        gz += torque_z[k];
-        k_sum += slot[3];
-      }
-      for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
-        const double* slot = slots + 4 * k;
-        if (!(slot[3] > 0.0)) continue;
-        fx += slot[0];
-        fy += slot[1];
-        fz += slot[2];
-        gx += torque_x[k];
-        gy += torque_y[k];
-        gz += torque_z[k];
-        k_sum += slot[3];
-      }
-      force = Vec3{fx, fy, fz};
-      torque = rc * Vec3{gx, gy, gz};
-      // Walls: a mirror grain pushing with F_ai + Hertz (DESIGN section 4).
-      const double theta_c = theta_[c], inv_mass_c = inv_mass_[c];
-      const law::Grain grain_c{rc, bulk_modulus_Pa_, e_modulus, nu};  // = Grain::FromElastic
-      const law::GrainState<double> state_c{theta_c, tau_[c], sum_eta_p_[c], pressure_[c]};
-      auto wall = [&](int w, double distance_m, Vec3 nrm, Vec3 v_wall) {
-        const double eps = (rc - distance_m) / rc;
-        const double eps_eff = EffectiveStrain(eps, wall_strain_max_[c * kWalls + w]);
-        float* spring = &wall_spring_[3 * (c * kWalls + w)];
-        const double eta = law::Eta(eps_eff, beta, theta_c);
-        // eta <= 0 and eps <= 0: neither the law nor Hertz gives a force (skip the pow).
-        if (!(eta > 0.0) && !(eps_eff > 0.0)) {
+  const detail::WallConstants wall_constants{lp,
+                                             variant,
+                                             bulk_modulus_Pa_,
+                                             e_modulus,
+                                             nu,
+                                             s_unload,
+                                             tangential_ratio,
+                                             zeta_n,
+                                             zeta_t,
+                                             floor,
+                                             n_exp,
+                                             options_.friction_wall,
+                                             dt_s,
+                                             coulomb};
+  const detail::WallGrains wall_grains{radius_.data(),   theta_.data(),  tau_.data(),
+                                       sum_eta_p_.data(), pressure_.data(), inv_mass_.data(),
+                                       vx_.data(),       vy_.data(),     vz_.data(),
+                                       wx_.data(),       wy_.data(),     wz_.data(),
+                                       wall_strain_max_.data(), wall_spring_.data()};
+#pragma omp parallel num_threads(threads) reduction(max : max_k_over_m, moved)
+  {
+    // Per block: (1) each grain's pair sums, and the wall contacts in reach collected (the
+    // others' springs cleared); (2) the block's wall contacts together (wall_forces.h);
+    // (3) per grain, the walls added in order, velocities and position.
+    detail::WallContacts contacts;
+    std::vector<double> sums(7 * static_cast<std::size_t>(kBlock));
+#pragma omp for schedule(static)
+    for (int b = 0; b < blocks; ++b) {
+      std::array<double, 3> loads{0.0, 0.0, 0.0};
+      const int i_begin = b * kBlock, i_end = std::min(n, (b + 1) * kBlock);
+      contacts.Clear();
+      for (int c = i_begin; c < i_end; ++c) {
+        double* sum = &sums[7 * static_cast<std::size_t>(c - i_begin)];
+        // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair
+        // (c, j), c < j: c gets F and r_c n x F (pass 2 stored n x F).
+        double fx = 0.0, fy = 0.0, fz = -gravity / (inv_mass_[c] * mass_scaling);
+        double gx = 0.0, gy = 0.0, gz = 0.0, k_sum = 0.0;
+        for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
+          const std::uint32_t k = upper_pair[u];
+          const double* slot = slots + 4 * k;
+          if (!(slot[3] > 0.0)) continue;  // no force in this pair
+          fx -= slot[0];
+          fy -= slot[1];
+          fz -= slot[2];
+          gx += torque_x[k];
+          gy += torque_y[k];
+          gz += torque_z[k];
+          k_sum += slot[3];
+        }
+        for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
+          const double* slot = slots + 4 * k;
+          if (!(slot[3] > 0.0)) continue;
+          fx += slot[0];
+          fy += slot[1];
+          fz += slot[2];
+          gx += torque_x[k];
+          gy += torque_y[k];
+          gz += torque_z[k];
+          k_sum += slot[3];
+        }
+        sum[0] = fx, sum[1] = fy, sum[2] = fz, sum[3] = gx, sum[4] = gy, sum[5] = gz;
+        sum[6] = k_sum;
+        // Walls: a mirror grain pushing with F_ai + Hertz (DESIGN section 4). A wall out of
+        // reach (eps <= 0 and eps + beta theta <= 0, so eps_eff <= eps gives no force either)
+        // only clears its spring. Most grains are far from every wall: the shortcut (no sqrt,
+        // no division) takes the same decision whenever the surface is beyond the bulging reach.
+        const double rc = radius_[c], theta_c = theta_[c];
+        const double xc = x_[c], yc = y_[c], zc = z_[c];
+        const double reach = rc * (1.0 + std::max(0.0, beta * theta_c));
+        auto clear = [&](int w) {
+          float* spring = &wall_spring_[3 * (c * kWalls + w)];
           spring[0] = spring[1] = spring[2] = 0.0f;
-          return;
+        };
+        auto out_of_reach = [&](double distance_m) {
+          const double eps = (rc - distance_m) / rc;
+          return !(eps > 0.0 || eps + beta * theta_c > 0.0);
+        };
+        const auto g = static_cast<std::uint32_t>(c);
+        if (walls_.cylinder) {
+          const double rho2 = xc * xc + yc * yc;
+          if (FartherFromCylinderThan(rho2, walls_.cylinder_radius_m, reach)) {
+            clear(kCylinder);
+          } else {
+            const double rho = std::sqrt(rho2);
+            if (rho > 0.0) {
+              if (out_of_reach(walls_.cylinder_radius_m - rho))
+                clear(kCylinder);
+              else
+                contacts.Add(g, kCylinder, walls_.cylinder_radius_m - rho, xc / rho, yc / rho,
+                             0.0, 0.0);
+            }
+          }
         }
-        // eta^p as pass 1 evaluated it (VectorPow gives the same value alone or in a batch).
-        double eta_p = eta;
-        pow_batch(&eta_p, 1, lp.p);
-        const double f_multi = law::ContactForceFromEtaP(lp, variant, state_c, eps_eff, eta_p);
-        const double f_hertz = law::HertzForce(lp.hertz_scale, grain_c, eps_eff);
-        const double f_elastic = f_multi + f_hertz;
-        if (!(f_elastic > 0.0)) {
-          spring[0] = spring[1] = spring[2] = 0.0f;
-          return;
+        if (walls_.bottom) {
+          const double d = zc - walls_.bottom_z_m;
+          if (FartherThan(d, reach) || out_of_reach(d))
+            clear(kBottom);
+          else
+            contacts.Add(g, kBottom, d, 0.0, 0.0, -1.0, 0.0);
         }
-        // n F/(L eta') + 1.5 F_H/(L eps') (floored), S times stiffer on the unloading branch.
-        const double eta_f = std::max(eta, floor), eps_f = std::max(eps_eff, floor);
-        double k_n = (n_exp * f_multi * eps_f + 1.5 * f_hertz * eta_f) / (rc * eta_f * eps_f);
-        if (eps_eff < eps) k_n *= s_unload;
-        const double root_mk = std::sqrt(k_n / inv_mass_c);
-        const Vec3 v_rel = v_wall - (vc + Cross(wc, rc * nrm));
-        const double v_n = Dot(v_rel, nrm);
-        const double f_normal = std::max(0.0, f_elastic - 2.0 * zeta_n * root_mk * v_n);
-        const Vec3 v_t = v_rel - v_n * nrm;
-        Vec3 f_t{0.0, 0.0, 0.0};
-        double k_t = 0.0;
-        if (coulomb) {
-          k_t = tangential_ratio * k_n;
-          f_t = CoulombSpring(spring, nrm, v_t, dt_s, k_t, options_.friction_wall, f_elastic);
-        } else {
-          f_t = (2.0 * zeta_t * root_mk) * v_t;
-        }
-        force = force + (f_t - f_normal * nrm);
-        torque = torque + Cross(rc * nrm, f_t);
-        k_sum += k_n + k_t;
-        loads[w] += f_normal;
-      };
-      // A wall out of reach (eps <= 0 and eps + beta theta <= 0, so eps_eff <= eps gives no
-      // force either) only clears its spring: most grains touch no wall.
-      auto out_of_reach = [&](int w, double distance_m) {
-        const double eps = (rc - distance_m) / rc;
-        if (eps > 0.0 || eps + beta * theta_c > 0.0) return false;
-        float* spring = &wall_spring_[3 * (c * kWalls + w)];
-        spring[0] = spring[1] = spring[2] = 0.0f;
-        return true;
-      };
-      // Most grains are far from every wall: the shortcut (no sqrt, no division) takes the
-      // same decision as out_of_reach whenever the surface is beyond the bulging reach.
-      const double reach = rc * (1.0 + std::max(0.0, beta * theta_c));
-      auto far = [&](int w) {
-        float* spring = &wall_spring_[3 * (c * kWalls + w)];
-        spring[0] = spring[1] = spring[2] = 0.0f;
-      };
-      if (walls_.cylinder) {
-        const double rho2 = xc.x * xc.x + xc.y * xc.y;
-        if (FartherFromCylinderThan(rho2, walls_.cylinder_radius_m, reach)) {
-          far(kCylinder);
-        } else {
-          const double rho = std::sqrt(rho2);
-          if (rho > 0.0 && !out_of_reach(kCylinder, walls_.cylinder_radius_m - rho))
-            wall(kCylinder, walls_.cylinder_radius_m - rho, Vec3{xc.x / rho, xc.y / rho, 0.0},
-                 Vec3{0.0, 0.0, 0.0});
+        if (walls_.ram) {
+          const double d = walls_.ram_z_m - zc;
+          if (FartherThan(d, reach) || out_of_reach(d))
+            clear(kRam);
+          else
+            contacts.Add(g, kRam, d, 0.0, 0.0, 1.0, walls_.ram_velocity_m_per_s);
         }
       }
-      if (walls_.bottom) {
-        if (FartherThan(xc.z - walls_.bottom_z_m, reach))
-          far(kBottom);
-        else if (!out_of_reach(kBottom, xc.z - walls_.bottom_z_m))
-          wall(kBottom, xc.z - walls_.bottom_z_m, Vec3{0.0, 0.0, -1.0}, Vec3{0.0, 0.0, 0.0});
+      detail::WallForces(wall_constants, wall_grains, contacts);
+      std::size_t next = 0;
+      for (int c = i_begin; c < i_end; ++c) {
+        const double* sum = &sums[7 * static_cast<std::size_t>(c - i_begin)];
+        const double rc = radius_[c], inv_mass_c = inv_mass_[c];
+        Vec3 force{sum[0], sum[1], sum[2]};
+        Vec3 torque = rc * Vec3{sum[3], sum[4], sum[5]};
+        double k_sum = sum[6];
+        for (; next < contacts.size() && contacts.grain[next] == static_cast<std::uint32_t>(c);
+             ++next) {
+          if (!(contacts.active[next] > 0.0)) continue;
+          force = force + Vec3{contacts.fx[next], contacts.fy[next], contacts.fz[next]};
+          torque = torque + Vec3{contacts.tx[next], contacts.ty[next], contacts.tz[next]};
+          k_sum += contacts.stiffness[next];
+          loads[contacts.wall[next]] += contacts.normal_force[next];
+        }
+        fx_[c] = force.x;
+        fy_[c] = force.y;
+        fz_[c] = force.z;
+        max_k_over_m = std::max(max_k_over_m, k_sum * inv_mass_c);
+        if (integrate) {
+          vx_[c] += dt_s * inv_mass_c * force.x;
+          vy_[c] += dt_s * inv_mass_c * force.y;
+          vz_[c] += dt_s * inv_mass_c * force.z;
+          wx_[c] += dt_s * inv_inertia_[c] * torque.x;
+          wy_[c] += dt_s * inv_inertia_[c] * torque.y;
+          wz_[c] += dt_s * inv_inertia_[c] * torque.z;
+          // Positions in the same pass: no grain's pass 3 reads another grain's position (the
+          // torque arms are stored), so moving c now changes nothing but saves a sweep.
+          x_[c] += dt_s * vx_[c];
+          y_[c] += dt_s * vy_[c];
+          z_[c] += dt_s * vz_[c];
+          const double dx = x_[c] - x0_[c], dy = y_[c] - y0_[c], dz = z_[c] - z0_[c];
+          if (dx * dx + dy * dy + dz * dz > moved_limit2) moved = 1;
+        }
       }
-      if (walls_.ram) {
-        if (FartherThan(walls_.ram_z_m - xc.z, reach))
-          far(kRam);
-        else if (!out_of_reach(kRam, walls_.ram_z_m - xc.z))
-          wall(kRam, walls_.ram_z_m - xc.z, Vec3{0.0, 0.0, 1.0},
-               Vec3{0.0, 0.0, walls_.ram_velocity_m_per_s});
-      }
-      fx_[c] = force.x;
-      fy_[c] = force.y;
-      fz_[c] = force.z;
-      max_k_over_m = std::max(max_k_over_m, k_sum * inv_mass_c);
-      if (integrate) {
-        vx_[c] += dt_s * inv_mass_c * force.x;
-        vy_[c] += dt_s * inv_mass_c * force.y;
-        vz_[c] += dt_s * inv_mass_c * force.z;
-        wx_[c] += dt_s * inv_inertia_[c] * torque.x;
-        wy_[c] += dt_s * inv_inertia_[c] * torque.y;
-        wz_[c] += dt_s * inv_inertia_[c] * torque.z;
-        // Positions in the same pass: no grain's pass 3 reads another grain's position (the
-        // torque arms are stored), so moving c now changes nothing but saves a sweep.
-        x_[c] += dt_s * vx_[c];
-        y_[c] += dt_s * vy_[c];
-        z_[c] += dt_s * vz_[c];
-        const double dx = x_[c] - x0_[c], dy = y_[c] - y0_[c], dz = z_[c] - z0_[c];
-        if (dx * dx + dy * dy + dz * dz > moved_limit2) moved = 1;
-      }
+      block_loads[b] = loads;
     }
-    block_loads[b] = loads;
   }
   WallLoads totals;
   for (const auto& l : block_loads) {

@@ -14,7 +14,8 @@
 //           normal damping, friction with the pair's spring: force F on the lower grain and
 //           the torque arm n x F (float) of both;
 //   pass 3 (per grain): gathers its pairs' forces and torques (upper pairs, then lower, in
-//           index order), adds walls (F_ai + Hertz, damping, friction), updates velocities,
+//           index order), adds walls (F_ai + Hertz, damping, friction; a block's wall contacts
+//           evaluated together, validate/src/dem/wall_forces.h), updates velocities,
 //           then the position (no pass 3 reads another grain's position), and whether any
 //           grain has moved more than half the skin.
 // Wall totals are summed in fixed blocks of grains, then the blocks in order.

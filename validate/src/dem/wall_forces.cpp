@@ -1,0 +1,195 @@
+// Pass 3's grain-wall contacts, one contact per SIMD lane (see wall_forces.h). The formulas are
+// those of the pair forces (pair_forces.cpp) with a wall as the partner (infinite mass, the
+// grain's own law state and Hertz term), written in the order of the one-at-a-time code they
+// replace, so that the bits are the same.
+#include "wall_forces.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "cpu_simd.h"
+#include "mpdem/engine/error.h"
+#include "mpdem/validate/vector_pow.h"
+
+namespace mpdem::validate::dem::detail {
+
+void WallContacts::Clear() {
+  for (auto* v : {&grain, &wall}) v->clear();
+  for (auto* v : {&distance_m, &nx, &ny, &nz, &wall_vz}) v->clear();
+}
+
+void WallContacts::Add(std::uint32_t g, std::uint32_t w, double distance, double n_x, double n_y,
+                       double n_z, double v_z) {
+  grain.push_back(g);
+  wall.push_back(w);
+  distance_m.push_back(distance);
+  nx.push_back(n_x);
+  ny.push_back(n_y);
+  nz.push_back(n_z);
+  wall_vz.push_back(v_z);
+}
+
+namespace {
+
+constexpr int kWallsPerGrain = 3;
+
+// The effective strain of the contact memory (dem.h), as System::EffectiveStrain.
+__attribute__((always_inline)) inline double Effective(double strain, float strain_max, double s) {
+  const double e_max = strain_max;
+  const double below = std::max(e_max - s * (e_max - strain), strain - e_max * (1.0 - 1.0 / s));
+  return strain >= e_max ? strain : below;
+}
+
+__attribute__((always_inline)) inline void WallBody(const WallConstants& k, const WallGrains& g,
+                                                    WallContacts& c) {
+  const std::int64_t count = static_cast<std::int64_t>(c.size());
+  if (count == 0) return;
+  for (auto* v : {&c.eta, &c.active, &c.fx, &c.fy, &c.fz, &c.tx, &c.ty, &c.tz, &c.stiffness,
+                  &c.normal_force})
+    v->resize(static_cast<std::size_t>(count));
+  const law::Parameters<double> lp = k.parameters;
+  const double beta = lp.beta, s_unload = k.unloading_stiffness_ratio, floor = k.eta_floor;
+  const double n_exp = k.stiffness_exponent, zeta_n = k.normal_damping_ratio;
+  const double zeta_t = k.drag_damping_ratio, ratio = k.tangential_ratio, mu = k.friction;
+  const double dt = k.dt_s, bulk = k.bulk_modulus_Pa, youngs = k.youngs_modulus_Pa;
+  const double poisson = k.poisson_ratio;
+  const std::uint32_t *grain = c.grain.data(), *wall = c.wall.data();
+  const double *distance = c.distance_m.data(), *nxs = c.nx.data(), *nys = c.ny.data(),
+               *nzs = c.nz.data(), *wall_vz = c.wall_vz.data();
+  double* eta_p = c.eta.data();
+  const double *radius = g.radius, *theta = g.theta;
+  const float* strain_max = g.wall_strain_max;
+#pragma omp simd
+  for (std::int64_t q = 0; q < count; ++q) {
+    const std::int64_t i = grain[q], slot = i * kWallsPerGrain + wall[q];
+    const double rc = radius[i];
+    const double eps_eff = Effective((rc - distance[q]) / rc, strain_max[slot], s_unload);
+    eta_p[q] = law::Eta(eps_eff, beta, theta[i]);
+  }
+  // eta^p of every contact in one batch (eta <= 0 stays 0), as pass 1 evaluated it.
+  VectorPow{}(eta_p, static_cast<int>(count), lp.p);
+  const double *tau = g.tau, *sum_eta_p = g.sum_eta_p, *pressure = g.pressure;
+  const double *inv_mass = g.inv_mass, *vx = g.vx, *vy = g.vy, *vz = g.vz;
+  const double *wx = g.wx, *wy = g.wy, *wz = g.wz;
+  float* spring = g.wall_spring;
+  double *active_out = c.active.data(), *fx = c.fx.data(), *fy = c.fy.data(), *fz = c.fz.data();
+  double *tx = c.tx.data(), *ty = c.ty.data(), *tz = c.tz.data();
+  double *stiffness = c.stiffness.data(), *normal_force = c.normal_force.data();
+  const law::Variant variant = k.variant;
+  const bool coulomb = k.coulomb;
+#pragma omp simd
+  for (std::int64_t q = 0; q < count; ++q) {
+    const std::int64_t i = grain[q], slot = i * kWallsPerGrain + wall[q];
+    const double rc = radius[i], theta_c = theta[i];
+    const double eps = (rc - distance[q]) / rc;
+    const double eps_eff = Effective(eps, strain_max[slot], s_unload);
+    const double eta = law::Eta(eps_eff, beta, theta_c);
+    const law::GrainState<double> state{theta_c, tau[i], sum_eta_p[i], pressure[i]};
+    const law::Grain grain_c{rc, bulk, youngs, poisson};
+    const double f_multi = law::ContactForceFromEtaP(lp, variant, state, eps_eff, eta_p[q]);
+    const double f_hertz = law::HertzForce(lp.hertz_scale, grain_c, eps_eff);
+    const double f_elastic = f_multi + f_hertz;
+    // eta <= 0 and eps_eff <= 0: no law and no Hertz force; or no elastic force at all.
+    const bool active = ((eta > 0.0) | (eps_eff > 0.0)) & (f_elastic > 0.0);
+    // n F/(L eta') + 1.5 F_H/(L eps') (floored), S times stiffer on the unloading branch.
+    const double eta_f = std::max(eta, floor), eps_f = std::max(eps_eff, floor);
+    const double k_virgin =
+        (n_exp * f_multi * eps_f + 1.5 * f_hertz * eta_f) / (rc * eta_f * eps_f);
+    const double k_n = eps_eff < eps ? k_virgin * s_unload : k_virgin;
+    const double root_mk = std::sqrt(k_n / inv_mass[i]);
+    const double nx = nxs[q], ny = nys[q], nz = nzs[q];
+    // v_rel = v_wall - (v_c + w_c x (r_c n)).
+    const double rx = rc * nx, ry = rc * ny, rz = rc * nz;
+    const double wcx = wx[i], wcy = wy[i], wcz = wz[i];
+    const double vrx = 0.0 - (vx[i] + (wcy * rz - wcz * ry));
+    const double vry = 0.0 - (vy[i] + (wcz * rx - wcx * rz));
+    const double vrz = wall_vz[q] - (vz[i] + (wcx * ry - wcy * rx));
+    const double v_n = vrx * nx + vry * ny + vrz * nz;
+    const double f_normal = std::max(0.0, f_elastic - 2.0 * zeta_n * root_mk * v_n);
+    const double vtx = vrx - v_n * nx, vty = vry - v_n * ny, vtz = vrz - v_n * nz;
+    double ftx, fty, ftz, k_t;
+    float* s = spring + 3 * slot;
+    if (coulomb) {
+      // Cundall-Strack spring: rotated into the tangent plane keeping its length, plus v_t dt,
+      // F_t = k_t s, |F_t| <= mu F_n (sliding shortens the spring to F_t / k_t).
+      k_t = ratio * k_n;
+      const double sx = s[0], sy = s[1], sz = s[2];
+      const double s2 = sx * sx + sy * sy + sz * sz;
+      const double sn = sx * nx + sy * ny + sz * nz;
+      const double stx = sx - sn * nx, sty = sy - sn * ny, stz = sz - sn * nz;
+      const double st2 = stx * stx + sty * sty + stz * stz;
+      const double keep = std::sqrt(s2 / st2);
+      const bool rotate = s2 > 0.0, rescale = st2 > 0.0;
+      const double rsx = rotate ? (rescale ? keep * stx : stx) : sx;
+      const double rsy = rotate ? (rescale ? keep * sty : sty) : sy;
+      const double rsz = rotate ? (rescale ? keep * stz : stz) : sz;
+      double ux = rsx + dt * vtx, uy = rsy + dt * vty, uz = rsz + dt * vtz;
+      ftx = k_t * ux;
+      fty = k_t * uy;
+      ftz = k_t * uz;
+      const double f2 = ftx * ftx + fty * fty + ftz * ftz, f_max = mu * f_elastic;
+      const bool slide = f2 > f_max * f_max;
+      const double scale = f_max / std::sqrt(f2);
+      ftx = slide ? scale * ftx : ftx;
+      fty = slide ? scale * fty : fty;
+      ftz = slide ? scale * ftz : ftz;
+      ux = slide ? scale * ux : ux;
+      uy = slide ? scale * uy : uy;
+      uz = slide ? scale * uz : uz;
+      s[0] = active ? static_cast<float>(ux) : 0.0f;
+      s[1] = active ? static_cast<float>(uy) : 0.0f;
+      s[2] = active ? static_cast<float>(uz) : 0.0f;
+    } else {
+      k_t = 0.0;
+      const double c_t = 2.0 * zeta_t * root_mk;
+      ftx = c_t * vtx;
+      fty = c_t * vty;
+      ftz = c_t * vtz;
+      const float keep_x = s[0], keep_y = s[1], keep_z = s[2];
+      s[0] = active ? keep_x : 0.0f;
+      s[1] = active ? keep_y : 0.0f;
+      s[2] = active ? keep_z : 0.0f;
+    }
+    active_out[q] = active ? 1.0 : 0.0;
+    fx[q] = ftx - f_normal * nx;
+    fy[q] = fty - f_normal * ny;
+    fz[q] = ftz - f_normal * nz;
+    // Cross(r_c n, F_t).
+    tx[q] = ry * ftz - rz * fty;
+    ty[q] = rz * ftx - rx * ftz;
+    tz[q] = rx * fty - ry * ftx;
+    stiffness[q] = k_n + k_t;
+    normal_force[q] = f_normal;
+  }
+}
+
+using WallFn = void (*)(const WallConstants&, const WallGrains&, WallContacts&);
+void WallBaseline(const WallConstants& k, const WallGrains& g, WallContacts& c) {
+  WallBody(k, g, c);
+}
+#if defined(__x86_64__) && defined(__GNUC__)
+__attribute__((target("avx2"))) void WallAvx2(const WallConstants& k, const WallGrains& g,
+                                              WallContacts& c) {
+  WallBody(k, g, c);
+}
+__attribute__((target("avx512f"))) void WallAvx512(const WallConstants& k, const WallGrains& g,
+                                                   WallContacts& c) {
+  WallBody(k, g, c);
+}
+const WallFn kClones[3] = {WallBaseline, WallAvx2, WallAvx512};
+#else
+const WallFn kClones[3] = {WallBaseline, WallBaseline, WallBaseline};
+#endif
+const WallFn kBest = kClones[static_cast<int>(CpuSimdLevel())];
+
+}  // namespace
+
+void WallForces(const WallConstants& k, const WallGrains& g, WallContacts& c) { kBest(k, g, c); }
+
+void WallForcesVariant(int variant, const WallConstants& k, const WallGrains& g,
+                       WallContacts& c) {
+  MPDEM_ASSERT(variant >= 0 && variant < 3, "wall force variant out of range");
+  kClones[variant](k, g, c);
+}
+
+}  // namespace mpdem::validate::dem::detail

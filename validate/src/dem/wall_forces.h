@@ -1,0 +1,55 @@
+// Pass 3 of the DEM kernel: the grain-wall contacts of a block of grains, evaluated together.
+//
+// A wall acts as a mirror grain (DESIGN section 4): the law's F_ai at the contact's effective
+// strain plus Hertz, normal damping and friction (Coulomb spring with history, or drag), the
+// same model and formulas as the pair forces (dem.h). Evaluated one contact per SIMD lane,
+// without branches (selects), with eta^p of all contacts in one VectorPow batch; compiled for
+// AVX-512, AVX2 and baseline x86-64 without FMA contraction, so every variant gives the bits
+// of the one-contact-at-a-time formulas.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "mpdem/calibrate/multipoint_law.h"
+
+namespace mpdem::validate::dem::detail {
+
+struct WallConstants {
+  law::Parameters<double> parameters;
+  law::Variant variant;
+  double bulk_modulus_Pa, youngs_modulus_Pa, poisson_ratio;
+  double unloading_stiffness_ratio, tangential_ratio, normal_damping_ratio, drag_damping_ratio;
+  double eta_floor, stiffness_exponent, friction, dt_s;
+  bool coulomb;
+};
+
+// Grain arrays (by grain index) and the wall history ([grain * 3 + wall], springs * 3).
+struct WallGrains {
+  const double *radius, *theta, *tau, *sum_eta_p, *pressure, *inv_mass;
+  const double *vx, *vy, *vz, *wx, *wy, *wz;
+  const float* wall_strain_max;
+  float* wall_spring;
+};
+
+// The contacts of a block in the order its grains visit them (structure of arrays). Inputs:
+// grain, wall, distance_m (centre to wall), the wall's unit normal towards the grain's
+// outside (n) and its velocity along z. Outputs per contact: active (1: it pushes), the force
+// on the grain f = F_t - F_n n (N), the torque r n x F_t (N m), the stiffness k_n + k_t (N/m)
+// and F_n (N, for the wall totals); the spring is updated in place (zeroed when inactive).
+struct WallContacts {
+  std::vector<std::uint32_t> grain, wall;
+  std::vector<double> distance_m, nx, ny, nz, wall_vz;
+  std::vector<double> eta, active, fx, fy, fz, tx, ty, tz, stiffness, normal_force;
+  void Clear();
+  void Add(std::uint32_t g, std::uint32_t w, double distance, double n_x, double n_y, double n_z,
+           double v_z);
+  std::size_t size() const { return grain.size(); }
+};
+
+void WallForces(const WallConstants& k, const WallGrains& g, WallContacts& c);
+
+// For tests: one compiled variant (0 baseline x86-64, 1 AVX2, 2 AVX-512).
+void WallForcesVariant(int variant, const WallConstants& k, const WallGrains& g, WallContacts& c);
+
+}  // namespace mpdem::validate::dem::detail
