@@ -12,6 +12,7 @@
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/dem.h"
 #include "mpdem/validate/vector_pow.h"
+#include "contact_memory.h"
 #include "grain_law.h"
 #include "pair_forces.h"
 #include "wall_forces.h"
@@ -160,24 +161,9 @@ System::System(Options options, LawSetup law, Walls walls, std::vector<double> x
 
 double System::Mass(int i) const { return 1.0 / inv_mass_[i]; }
 
-namespace {
-// The stored maximum strain after seeing `strain`: rounded down to float, so that on the
-// loading branch strain >= eps_max and the virgin law is evaluated at exactly the current
-// strain. A pure function, so both grains of a pair (pass 1) and the pair's owner (pass 2,
-// which stores it) get the same value.
-inline float UpdatedStrainMax(double strain, float stored) {
-  if (!(strain > static_cast<double>(stored))) return stored;
-  float updated = static_cast<float>(strain);
-  if (static_cast<double>(updated) > strain) updated = std::nextafter(updated, -1.0f);
-  return updated;
-}
-}  // namespace
-
 double System::EffectiveStrain(double strain, float strain_max) const {
-  const double e_max = strain_max;
-  if (strain >= e_max) return strain;
   const double s = options_.unloading_stiffness_ratio;
-  return std::max(e_max - s * (e_max - strain), strain - e_max * (1.0 - 1.0 / s));
+  return detail::EffectiveStrain(strain, strain_max, s, 1.0 - 1.0 / s);
 }
 
 bool System::NeedsRebuild() const {
@@ -423,7 +409,7 @@ void System::Pass1(int threads) {
             const double eps = (ri - distance_m) / ri;
             max_strain = std::max(max_strain, eps);
             float& stored = wall_strain_max_[i * kWalls + w];
-            stored = UpdatedStrainMax(eps, stored);
+            stored = detail::UpdatedStrainMax(eps, stored);
             strain[static_cast<std::size_t>(contact_rows + w) * kLanes + q] =
                 EffectiveStrain(eps, stored);
           };

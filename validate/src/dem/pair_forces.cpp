@@ -6,6 +6,7 @@
 #include <cstring>
 #include <limits>
 
+#include "contact_memory.h"
 #include "cpu_simd.h"
 #include "mpdem/calibrate/multipoint_law.h"
 #include "mpdem/engine/error.h"
@@ -120,20 +121,6 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
   }
 }
 
-// Float rounded down: the largest float <= v (v finite). Bit steps instead of nextafter so
-// that the loop vectorises; the same numbers as static_cast + nextafter(-inf).
-__attribute__((always_inline)) inline float FloatBelow(double v) {
-  const float f = static_cast<float>(v);
-  if (!(static_cast<double>(f) > v)) return f;
-  std::uint32_t bits;
-  std::memcpy(&bits, &f, sizeof bits);
-  // One float step towards -inf: |f| grows for f < 0, shrinks for f > 0; 0 -> -denorm_min.
-  const std::uint32_t stepped = f > 0.0f ? bits - 1u : (f < 0.0f ? bits + 1u : 0x80000001u);
-  float out;
-  std::memcpy(&out, &stepped, sizeof out);
-  return out;
-}
-
 __attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, double s_unload,
                                                         const std::uint32_t* lower,
                                                         const std::uint32_t* upper,
@@ -153,14 +140,9 @@ __attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, dou
     const double length = radius[a] + radius[c];
     const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
     largest = std::max(largest, eps);
-    const float stored = max_here[p];
-    const float updated = eps > static_cast<double>(stored) ? FloatBelow(eps) : stored;
+    const float updated = UpdatedStrainMax(eps, max_here[p]);
     max_here[p] = updated;
-    // Contact memory (dem.h): below eps_max, eps_eff = max(eps_max - S (eps_max - eps), eps -
-    // eps_max (1 - 1/S)).
-    const double e_max = updated;
-    const double below = std::max(e_max - s_unload * (e_max - eps), eps - e_max * permanent);
-    out[4 * p + 0] = eps >= e_max ? eps : below;
+    out[4 * p + 0] = EffectiveStrain(eps, updated, s_unload, permanent);
     out[4 * p + 3] = eps;
   }
   return largest;

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "contact_memory.h"
 #include "cpu_simd.h"
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/vector_pow.h"
@@ -33,13 +34,6 @@ namespace {
 
 constexpr int kWallsPerGrain = 3;
 
-// The effective strain of the contact memory (dem.h), as System::EffectiveStrain.
-__attribute__((always_inline)) inline double Effective(double strain, float strain_max, double s) {
-  const double e_max = strain_max;
-  const double below = std::max(e_max - s * (e_max - strain), strain - e_max * (1.0 - 1.0 / s));
-  return strain >= e_max ? strain : below;
-}
-
 __attribute__((always_inline)) inline void WallBody(const WallConstants& k, const WallGrains& g,
                                                     WallContacts& c) {
   const std::int64_t count = static_cast<std::int64_t>(c.size());
@@ -49,6 +43,7 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
     v->resize(static_cast<std::size_t>(count));
   const law::Parameters<double> lp = k.parameters;
   const double beta = lp.beta, s_unload = k.unloading_stiffness_ratio, floor = k.eta_floor;
+  const double permanent = 1.0 - 1.0 / s_unload;
   const double n_exp = k.stiffness_exponent, zeta_n = k.normal_damping_ratio;
   const double zeta_t = k.drag_damping_ratio, ratio = k.tangential_ratio, mu = k.friction;
   const double dt = k.dt_s, bulk = k.bulk_modulus_Pa, youngs = k.youngs_modulus_Pa;
@@ -63,7 +58,7 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
   for (std::int64_t q = 0; q < count; ++q) {
     const std::int64_t i = grain[q], slot = i * kWallsPerGrain + wall[q];
     const double rc = radius[i];
-    const double eps_eff = Effective((rc - distance[q]) / rc, strain_max[slot], s_unload);
+    const double eps_eff = EffectiveStrain((rc - distance[q]) / rc, strain_max[slot], s_unload, permanent);
     eta_p[q] = law::Eta(eps_eff, beta, theta[i]);
   }
   // eta^p of every contact in one batch (eta <= 0 stays 0), as pass 1 evaluated it.
@@ -82,7 +77,7 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
     const std::int64_t i = grain[q], slot = i * kWallsPerGrain + wall[q];
     const double rc = radius[i], theta_c = theta[i];
     const double eps = (rc - distance[q]) / rc;
-    const double eps_eff = Effective(eps, strain_max[slot], s_unload);
+    const double eps_eff = EffectiveStrain(eps, strain_max[slot], s_unload, permanent);
     const double eta = law::Eta(eps_eff, beta, theta_c);
     const law::GrainState<double> state{theta_c, tau[i], sum_eta_p[i], pressure[i]};
     const law::Grain grain_c{rc, bulk, youngs, poisson};
