@@ -502,9 +502,10 @@ void System::Pass2(int threads, double dt_s) {
   }
 }
 
-// Pass 3 (per grain): gathers the pair forces (partners ascending: the pairs where the grain
-// is upper, then those where it is lower), adds the walls and, when integrating, updates the
-// velocities (symplectic Euler). Wall totals are summed per block of grains, then in order.
+// Pass 3 (per grain): gathers the pair forces and torque arms (partners ascending: the pairs
+// where the grain is upper, then those where it is lower), adds the walls (a block's wall
+// contacts evaluated together, wall_forces.h) and, when integrating, updates the velocities and
+// then the position (symplectic Euler). Wall totals are summed per block, then in order.
 void System::Pass3(int threads, double dt_s, bool integrate) {
   const int n = size();
   const auto& lp = law_.parameters;
