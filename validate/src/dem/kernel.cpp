@@ -12,7 +12,7 @@
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/dem.h"
 #include "mpdem/validate/vector_pow.h"
-#include "contact_memory.h"
+#include "contact_model.h"
 #include "grain_law.h"
 #include "pair_forces.h"
 #include "wall_forces.h"
@@ -27,46 +27,12 @@ struct Vec3 {
   double x, y, z;
 };
 inline Vec3 operator+(Vec3 a, Vec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
-inline Vec3 operator-(Vec3 a, Vec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
 inline Vec3 operator*(double s, Vec3 a) { return {s * a.x, s * a.y, s * a.z}; }
-inline double Dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-inline Vec3 Cross(Vec3 a, Vec3 b) {
-  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
-}
 
 std::string Bad(const std::string& field, double value, const std::string& why) {
   std::ostringstream s;
   s << field << ": " << value << " " << why;
   return s.str();
-}
-
-// Cundall-Strack spring update shared by grain and wall contacts. s is the spring (relative
-// tangential displacement of the partner), rotated into the current tangent plane keeping its
-// length; returns the tangential force on the first body, |F_t| <= mu F_n.
-inline Vec3 CoulombSpring(float* spring, Vec3 n, Vec3 v_t, double dt, double k_t, double mu,
-                          double normal_force_N) {
-  Vec3 s{spring[0], spring[1], spring[2]};
-  const double s2 = Dot(s, s);
-  if (s2 > 0.0) {
-    // Rotate into the current tangent plane, keeping the length: s <- |s| s_t / |s_t|.
-    const Vec3 s_t = s - Dot(s, n) * n;
-    const double s_t2 = Dot(s_t, s_t);
-    s = s_t2 > 0.0 ? std::sqrt(s2 / s_t2) * s_t : s_t;
-  }
-  s = s + dt * v_t;
-  Vec3 f = k_t * s;
-  const double f2 = Dot(f, f);
-  const double f_max = mu * normal_force_N;
-  if (f2 > f_max * f_max) {
-    // Sliding: |F_t| = mu F_n, the spring shortened to match (s = F_t / k_t).
-    const double scale = f_max / std::sqrt(f2);
-    f = scale * f;
-    s = scale * s;
-  }
-  spring[0] = static_cast<float>(s.x);
-  spring[1] = static_cast<float>(s.y);
-  spring[2] = static_cast<float>(s.z);
-  return f;
 }
 
 // Shortcuts for the walls of grains far from them: decide "the grain's surface is farther than

@@ -6,7 +6,7 @@
 #include <cstring>
 #include <limits>
 
-#include "contact_memory.h"
+#include "contact_model.h"
 #include "cpu_simd.h"
 #include "mpdem/calibrate/multipoint_law.h"
 #include "mpdem/engine/error.h"
@@ -58,13 +58,10 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
     const bool active = seen & (f_elastic > 0.0) & (dist > 0.0);
     const double inv_dist = 1.0 / dist;
     const double nx = inv_dist * dx, ny = inv_dist * dy, nz = inv_dist * dz;  // from a to c
-    // Normal stiffness n F/(L eta') + 1.5 F_H/(L eps'), floored strains, S times stiffer on the
-    // unloading branch (eps_eff < eps).
+    // Normal stiffness with eta the mean of both grains' eta.
     const double eta = 0.5 * (law::Eta(eps_eff, beta, theta_a) + law::Eta(eps_eff, beta, theta_c));
-    const double eta_f = std::max(eta, floor), eps_f = std::max(eps_eff, floor);
-    const double k_virgin =
-        (n_exp * f_multi * eps_f + 1.5 * f_hertz * eta_f) / (length * eta_f * eps_f);
-    const double k_n = eps_eff < eps ? s_unload * k_virgin : k_virgin;
+    const double k_n =
+        NormalStiffness(f_multi, f_hertz, eta, eps_eff, eps, length, floor, n_exp, s_unload);
     // sqrt(m_eff k_n), m_eff = 1 / (1/m_a + 1/m_c): the damping scale.
     const double root_mk = std::sqrt(k_n / (inv_mass[a] + inv_mass[c]));
     // Velocity of c relative to a at the contact point: v_c - w_c x (r_c n) - v_a - w_a x (r_a n).
@@ -77,27 +74,10 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
     const double vtx = vrx - v_n * nx, vty = vry - v_n * ny, vtz = vrz - v_n * nz;
     double ftx, fty, ftz, k_t;
     if constexpr (kCoulomb) {
-      // Cundall-Strack: rotate the spring into the tangent plane keeping its length, add
-      // v_t dt, F_t = k_t s, |F_t| <= mu F_n (sliding shortens the spring to F_t / k_t).
       k_t = tangential_ratio * k_n;
-      const double sx = sx_here[p], sy = sy_here[p], sz = sz_here[p];
-      const double s2 = sx * sx + sy * sy + sz * sz;
-      const double sn = sx * nx + sy * ny + sz * nz;
-      const double stx = sx - sn * nx, sty = sy - sn * ny, stz = sz - sn * nz;
-      const double st2 = stx * stx + sty * sty + stz * stz;
-      const double keep = (s2 > 0.0) & (st2 > 0.0) ? std::sqrt(s2 / st2) : 1.0;
-      double ux = keep * stx + dt * vtx, uy = keep * sty + dt * vty, uz = keep * stz + dt * vtz;
-      ftx = k_t * ux;
-      fty = k_t * uy;
-      ftz = k_t * uz;
-      const double f2 = ftx * ftx + fty * fty + ftz * ftz, f_max = mu * f_elastic;
-      const double slide = f2 > f_max * f_max ? f_max / std::sqrt(f2) : 1.0;
-      ftx *= slide;
-      fty *= slide;
-      ftz *= slide;
-      ux *= slide;
-      uy *= slide;
-      uz *= slide;
+      double ux, uy, uz;
+      TangentialSpring(sx_here[p], sy_here[p], sz_here[p], nx, ny, nz, vtx, vty, vtz, dt, k_t,
+                       mu * f_elastic, ftx, fty, ftz, ux, uy, uz);
       sx_here[p] = active ? static_cast<float>(ux) : 0.0f;
       sy_here[p] = active ? static_cast<float>(uy) : 0.0f;
       sz_here[p] = active ? static_cast<float>(uz) : 0.0f;

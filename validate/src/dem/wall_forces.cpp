@@ -1,4 +1,4 @@
-// Pass 3's grain-wall contacts, one contact per SIMD lane (see wall_forces.h). The formulas are
+// Pass 3's grain-wall contacts of a block, evaluated together (see wall_forces.h). The formulas are
 // those of the pair forces (pair_forces.cpp) with a wall as the partner (infinite mass, the
 // grain's own law state and Hertz term), written in the order of the one-at-a-time code they
 // replace, so that the bits are the same.
@@ -7,7 +7,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "contact_memory.h"
+#include "contact_model.h"
 #include "cpu_simd.h"
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/vector_pow.h"
@@ -56,7 +56,7 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
   const float* strain_max = g.wall_strain_max;
 #pragma omp simd
   for (std::int64_t q = 0; q < count; ++q) {
-    const std::int64_t i = grain[q], slot = i * kWallsPerGrain + wall[q];
+    const int i = static_cast<int>(grain[q]), slot = i * kWallsPerGrain + static_cast<int>(wall[q]);
     const double rc = radius[i];
     const double eps_eff = EffectiveStrain((rc - distance[q]) / rc, strain_max[slot], s_unload, permanent);
     eta_p[q] = law::Eta(eps_eff, beta, theta[i]);
@@ -74,7 +74,7 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
   const bool coulomb = k.coulomb;
 #pragma omp simd
   for (std::int64_t q = 0; q < count; ++q) {
-    const std::int64_t i = grain[q], slot = i * kWallsPerGrain + wall[q];
+    const int i = static_cast<int>(grain[q]), slot = i * kWallsPerGrain + static_cast<int>(wall[q]);
     const double rc = radius[i], theta_c = theta[i];
     const double eps = (rc - distance[q]) / rc;
     const double eps_eff = EffectiveStrain(eps, strain_max[slot], s_unload, permanent);
@@ -86,11 +86,8 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
     const double f_elastic = f_multi + f_hertz;
     // eta <= 0 and eps_eff <= 0: no law and no Hertz force; or no elastic force at all.
     const bool active = ((eta > 0.0) | (eps_eff > 0.0)) & (f_elastic > 0.0);
-    // n F/(L eta') + 1.5 F_H/(L eps') (floored), S times stiffer on the unloading branch.
-    const double eta_f = std::max(eta, floor), eps_f = std::max(eps_eff, floor);
-    const double k_virgin =
-        (n_exp * f_multi * eps_f + 1.5 * f_hertz * eta_f) / (rc * eta_f * eps_f);
-    const double k_n = eps_eff < eps ? k_virgin * s_unload : k_virgin;
+    const double k_n =
+        NormalStiffness(f_multi, f_hertz, eta, eps_eff, eps, rc, floor, n_exp, s_unload);
     const double root_mk = std::sqrt(k_n / inv_mass[i]);
     const double nx = nxs[q], ny = nys[q], nz = nzs[q];
     // v_rel = v_wall - (v_c + w_c x (r_c n)).
@@ -105,32 +102,10 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
     double ftx, fty, ftz, k_t;
     float* s = spring + 3 * slot;
     if (coulomb) {
-      // Cundall-Strack spring: rotated into the tangent plane keeping its length, plus v_t dt,
-      // F_t = k_t s, |F_t| <= mu F_n (sliding shortens the spring to F_t / k_t).
       k_t = ratio * k_n;
-      const double sx = s[0], sy = s[1], sz = s[2];
-      const double s2 = sx * sx + sy * sy + sz * sz;
-      const double sn = sx * nx + sy * ny + sz * nz;
-      const double stx = sx - sn * nx, sty = sy - sn * ny, stz = sz - sn * nz;
-      const double st2 = stx * stx + sty * sty + stz * stz;
-      const double keep = std::sqrt(s2 / st2);
-      const bool rotate = s2 > 0.0, rescale = st2 > 0.0;
-      const double rsx = rotate ? (rescale ? keep * stx : stx) : sx;
-      const double rsy = rotate ? (rescale ? keep * sty : sty) : sy;
-      const double rsz = rotate ? (rescale ? keep * stz : stz) : sz;
-      double ux = rsx + dt * vtx, uy = rsy + dt * vty, uz = rsz + dt * vtz;
-      ftx = k_t * ux;
-      fty = k_t * uy;
-      ftz = k_t * uz;
-      const double f2 = ftx * ftx + fty * fty + ftz * ftz, f_max = mu * f_elastic;
-      const bool slide = f2 > f_max * f_max;
-      const double scale = f_max / std::sqrt(f2);
-      ftx = slide ? scale * ftx : ftx;
-      fty = slide ? scale * fty : fty;
-      ftz = slide ? scale * ftz : ftz;
-      ux = slide ? scale * ux : ux;
-      uy = slide ? scale * uy : uy;
-      uz = slide ? scale * uz : uz;
+      double ux, uy, uz;
+      TangentialSpring(s[0], s[1], s[2], nx, ny, nz, vtx, vty, vtz, dt, k_t, mu * f_elastic, ftx,
+                       fty, ftz, ux, uy, uz);
       s[0] = active ? static_cast<float>(ux) : 0.0f;
       s[1] = active ? static_cast<float>(uy) : 0.0f;
       s[2] = active ? static_cast<float>(uz) : 0.0f;

@@ -2,10 +2,11 @@
 //
 // A wall acts as a mirror grain (DESIGN section 4): the law's F_ai at the contact's effective
 // strain plus Hertz, normal damping and friction (Coulomb spring with history, or drag), the
-// same model and formulas as the pair forces (dem.h). Evaluated one contact per SIMD lane,
-// without branches (selects), with eta^p of all contacts in one VectorPow batch; compiled for
-// AVX-512, AVX2 and baseline x86-64 without FMA contraction, so every variant gives the bits
-// of the one-contact-at-a-time formulas.
+// same model as the pair forces (dem.h; stiffness and spring from contact_model.h). The
+// contacts' eta go into one VectorPow batch (the first loop is vectorised); the force loop is
+// written without branches (selects) but GCC keeps it scalar, since the springs live per grain
+// and wall (scatters). Compiled for AVX-512, AVX2 and baseline x86-64 without FMA contraction,
+// so every variant gives the bits of the one-contact-at-a-time formulas.
 #pragma once
 
 #include <cstdint>
