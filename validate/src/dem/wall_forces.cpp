@@ -38,8 +38,8 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
                                                     WallContacts& c) {
   const std::int64_t count = static_cast<std::int64_t>(c.size());
   if (count == 0) return;
-  for (auto* v : {&c.eta, &c.active, &c.fx, &c.fy, &c.fz, &c.tx, &c.ty, &c.tz, &c.stiffness,
-                  &c.normal_force})
+  for (auto* v : {&c.eps, &c.eps_eff, &c.eta, &c.eta_p, &c.active, &c.fx, &c.fy, &c.fz, &c.tx,
+                  &c.ty, &c.tz, &c.stiffness, &c.normal_force})
     v->resize(static_cast<std::size_t>(count));
   const law::Parameters<double> lp = k.parameters;
   const double beta = lp.beta, s_unload = k.unloading_stiffness_ratio, floor = k.eta_floor;
@@ -51,15 +51,21 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
   const std::uint32_t *grain = c.grain.data(), *wall = c.wall.data();
   const double *distance = c.distance_m.data(), *nxs = c.nx.data(), *nys = c.ny.data(),
                *nzs = c.nz.data(), *wall_vz = c.wall_vz.data();
-  double* eta_p = c.eta.data();
+  double *eps_of = c.eps.data(), *eps_eff_of = c.eps_eff.data(), *eta_of = c.eta.data();
+  double* eta_p = c.eta_p.data();
   const double *radius = g.radius, *theta = g.theta;
   const float* strain_max = g.wall_strain_max;
+  // Strains and eta of every contact (32-bit indices: the gathers vectorise).
 #pragma omp simd
   for (std::int64_t q = 0; q < count; ++q) {
-    const int i = static_cast<int>(grain[q]), slot = i * kWallsPerGrain + static_cast<int>(wall[q]);
+    const int i = static_cast<int>(grain[q]);
+    const int slot = i * kWallsPerGrain + static_cast<int>(wall[q]);
     const double rc = radius[i];
-    const double eps_eff = EffectiveStrain((rc - distance[q]) / rc, strain_max[slot], s_unload, permanent);
-    eta_p[q] = law::Eta(eps_eff, beta, theta[i]);
+    const double eps = (rc - distance[q]) / rc;
+    const double eps_eff = EffectiveStrain(eps, strain_max[slot], s_unload, permanent);
+    eps_of[q] = eps;
+    eps_eff_of[q] = eps_eff;
+    eta_of[q] = eta_p[q] = law::Eta(eps_eff, beta, theta[i]);
   }
   // eta^p of every contact in one batch (eta <= 0 stays 0), as pass 1 evaluated it.
   VectorPow{}(eta_p, static_cast<int>(count), lp.p);
@@ -74,11 +80,10 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
   const bool coulomb = k.coulomb;
 #pragma omp simd
   for (std::int64_t q = 0; q < count; ++q) {
-    const int i = static_cast<int>(grain[q]), slot = i * kWallsPerGrain + static_cast<int>(wall[q]);
+    const int i = static_cast<int>(grain[q]);
+    const int slot = i * kWallsPerGrain + static_cast<int>(wall[q]);
     const double rc = radius[i], theta_c = theta[i];
-    const double eps = (rc - distance[q]) / rc;
-    const double eps_eff = EffectiveStrain(eps, strain_max[slot], s_unload, permanent);
-    const double eta = law::Eta(eps_eff, beta, theta_c);
+    const double eps = eps_of[q], eps_eff = eps_eff_of[q], eta = eta_of[q];
     const law::GrainState<double> state{theta_c, tau[i], sum_eta_p[i], pressure[i]};
     const law::Grain grain_c{rc, bulk, youngs, poisson};
     const double f_multi = law::ContactForceFromEtaP(lp, variant, state, eps_eff, eta_p[q]);

@@ -41,7 +41,8 @@ struct WallGrains {
 struct WallContacts {
   std::vector<std::uint32_t> grain, wall;
   std::vector<double> distance_m, nx, ny, nz, wall_vz;
-  std::vector<double> eta, active, fx, fy, fz, tx, ty, tz, stiffness, normal_force;
+  std::vector<double> eps, eps_eff, eta, eta_p;  // scratch: strains, eta and eta^p, formed once
+  std::vector<double> active, fx, fy, fz, tx, ty, tz, stiffness, normal_force;
   void Clear();
   void Add(std::uint32_t g, std::uint32_t w, double distance, double n_x, double n_y, double n_z,
            double v_z);
