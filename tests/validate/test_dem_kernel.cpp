@@ -42,6 +42,29 @@ void RandomVelocities(Random& rng, int i, std::vector<double>& vx, std::vector<d
   wz[i] = rng.Uniform(-100, 100);
 }
 
+// The kernel's grain records (grain_record.h) from one array per field.
+struct Records {
+  std::vector<double> position, motion;
+};
+Records GrainRecords(const std::vector<double>& x, const std::vector<double>& y,
+                     const std::vector<double>& z, const std::vector<double>& radius,
+                     const std::vector<double>& vx, const std::vector<double>& vy,
+                     const std::vector<double>& vz, const std::vector<double>& inv_mass,
+                     const std::vector<double>& wx, const std::vector<double>& wy,
+                     const std::vector<double>& wz) {
+  Records r{std::vector<double>(4 * x.size()), std::vector<double>(8 * x.size())};
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    double* p = &r.position[4 * i];
+    p[detail::kX] = x[i], p[detail::kY] = y[i], p[detail::kZ] = z[i];
+    p[detail::kRadius] = radius[i];
+    double* m = &r.motion[8 * i];
+    m[detail::kVx] = vx[i], m[detail::kVy] = vy[i], m[detail::kVz] = vz[i];
+    m[detail::kInvMass] = inv_mass[i];
+    m[detail::kWx] = wx[i], m[detail::kWy] = wy[i], m[detail::kWz] = wz[i];
+  }
+  return r;
+}
+
 Walls NoWalls() {
   Walls w;
   w.cylinder = w.bottom = w.ram = false;
@@ -186,9 +209,8 @@ TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
     sy[k] = static_cast<float>(-0.5 * spring);
     sz[k] = static_cast<float>(k % 2 ? 2.0 * spring : 1e-9);
   }
-  const detail::PairGrains g{x.data(),  y.data(),      z.data(),        vx.data(),
-                             vy.data(), vz.data(),     wx.data(),       wy.data(),
-                             wz.data(), radius.data(), inv_mass.data(), theta.data()};
+  const Records records = GrainRecords(x, y, z, radius, vx, vy, vz, inv_mass, wx, wy, wz);
+  const detail::PairGrains g{records.position.data(), records.motion.data(), theta.data()};
   for (bool coulomb : {true, false}) {
     const detail::PairConstants constants{0.05, 1.0,  5e9, 0.4, 10.0, 2.0 * 0.6 / 1.6, 0.3,
                                           0.3,  1e-3, 2.7, 0.7, 1e-7, coulomb};
@@ -351,9 +373,11 @@ TEST(DemKernel, WallForceVariantsGiveTheSameBits) {
       std::vector<std::vector<float>> spring_out;
       for (int v = 0; v < detail::AvailablePairVariants(); ++v) {
         std::vector<float> sp = springs;
-        const detail::WallGrains g{radius.data(), theta.data(), tau.data(), sum_eta_p.data(),
-                                   pressure.data(), inv_mass.data(), vx.data(), vy.data(),
-                                   vz.data(), wx.data(), wy.data(), wz.data(),
+        const std::vector<double> zeros(grains, 0.0);
+        const Records records =
+            GrainRecords(zeros, zeros, zeros, radius, vx, vy, vz, inv_mass, wx, wy, wz);
+        const detail::WallGrains g{records.position.data(), records.motion.data(), theta.data(),
+                                   tau.data(), sum_eta_p.data(), pressure.data(),
                                    strain_max.data(), sp.data()};
         detail::WallContacts contacts;
         Random pick(5);
@@ -474,14 +498,14 @@ TEST(DemKernel, MomentumIsConservedWithoutWalls) {
   o.mass_scaling = 1.0;
   System system(o, LawSetup{}, NoWalls(), x, y, z, r);
   for (int i = 0; i < n; ++i) {
-    system.vx()[i] = rng.Uniform(-0.1, 0.1);
-    system.vy()[i] = rng.Uniform(-0.1, 0.1);
-    system.vz()[i] = rng.Uniform(-0.1, 0.1);
+    const double vx = rng.Uniform(-0.1, 0.1), vy = rng.Uniform(-0.1, 0.1);
+    system.SetVelocity(i, vx, vy, rng.Uniform(-0.1, 0.1));
   }
   auto momentum = [&](int d) {
     double p = 0.0, scale = 0.0;
+    const std::vector<double> velocity = d == 0 ? system.vx() : d == 1 ? system.vy() : system.vz();
     for (int i = 0; i < n; ++i) {
-      const double v = d == 0 ? system.vx()[i] : d == 1 ? system.vy()[i] : system.vz()[i];
+      const double v = velocity[i];
       p += system.Mass(i) * v;
       scale += system.Mass(i) * std::abs(v);
     }

@@ -23,10 +23,11 @@ Snapshot TakeSnapshot(const System& system, const std::string& label, double axi
   s.label = label;
   s.position_m.resize(3 * n);
   s.force_N.resize(3 * n);
+  const std::vector<double> x = system.x(), y = system.y(), z = system.z();
   for (int i = 0; i < n; ++i) {
-    s.position_m[3 * i] = system.x()[i];
-    s.position_m[3 * i + 1] = system.y()[i];
-    s.position_m[3 * i + 2] = system.z()[i];
+    s.position_m[3 * i] = x[i];
+    s.position_m[3 * i + 1] = y[i];
+    s.position_m[3 * i + 2] = z[i];
     s.force_N[3 * i] = system.fx()[i];
     s.force_N[3 * i + 1] = system.fy()[i];
     s.force_N[3 * i + 2] = system.fz()[i];

@@ -14,11 +14,16 @@
 #include "mpdem/validate/vector_pow.h"
 #include "contact_model.h"
 #include "grain_law.h"
+#include "grain_record.h"
 #include "pair_forces.h"
 #include "wall_forces.h"
 
 namespace mpdem::validate::dem {
 namespace {
+
+using detail::kX, detail::kY, detail::kZ, detail::kRadius;  // grain_record.h
+using detail::kVx, detail::kVy, detail::kVz, detail::kInvMass, detail::kWx, detail::kWy,
+    detail::kWz, detail::kInvInertia;
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kBlock = 256;  // grains per block of the fixed-order wall sums
@@ -82,33 +87,37 @@ std::optional<std::string> Options::Validate() const {
 
 System::System(Options options, LawSetup law, Walls walls, std::vector<double> x_m,
                std::vector<double> y_m, std::vector<double> z_m, std::vector<double> radius_m)
-    : options_(options),
-      law_(law),
-      walls_(walls),
-      x_(std::move(x_m)),
-      y_(std::move(y_m)),
-      z_(std::move(z_m)),
-      radius_(std::move(radius_m)) {
+    : options_(options), law_(law), walls_(walls) {
   if (auto message = options_.Validate()) throw UserError("dem options: " + *message);
-  for (auto* v : {&x_, &y_, &z_, &radius_}) v->shrink_to_fit();  // moved-in vectors may carry slack
-  const std::size_t n = x_.size();
-  MPDEM_ASSERT(y_.size() == n && z_.size() == n && radius_.size() == n, "array sizes differ");
+  const std::size_t n = x_m.size();
+  MPDEM_ASSERT(y_m.size() == n && z_m.size() == n && radius_m.size() == n, "array sizes differ");
+  size_ = static_cast<int>(n);
+  position_.assign(detail::kPositionFields * n, 0.0);
+  motion_.assign(detail::kMotionFields * n, 0.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    double* g = Position(static_cast<int>(i));
+    g[kX] = x_m[i];
+    g[kY] = y_m[i];
+    g[kZ] = z_m[i];
+    g[kRadius] = radius_m[i];
+  }
+  // The caller's arrays are consumed: free them before the lists are built (peak memory).
+  for (auto* v : {&x_m, &y_m, &z_m, &radius_m}) std::vector<double>().swap(*v);
   bulk_modulus_Pa_ = options_.youngs_modulus_Pa / (3.0 * (1.0 - 2.0 * options_.poisson_ratio));
   const auto& lp = law_.parameters;
   stiffness_exponent_ = std::max(1.5, lp.p + lp.m * (lp.p + 1.0));
-  for (auto* v : {&vx_, &vy_, &vz_, &wx_, &wy_, &wz_, &fx_, &fy_, &fz_, &theta_, &tau_, &pressure_,
-                  &sum_eta_p_, &inv_mass_, &inv_inertia_})
+  for (auto* v : {&fx_, &fy_, &fz_, &theta_, &tau_, &pressure_, &sum_eta_p_})
     v->assign(n, 0.0);
   wall_strain_max_.assign(n * kWalls, 0.0f);
   wall_spring_.assign(n * kWalls * 3, 0.0f);
   double r_min = std::numeric_limits<double>::infinity(), r_sum = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const double r = radius_[i];
+  for (int i = 0; i < size_; ++i) {
+    const double r = Position(i)[kRadius];
     MPDEM_ASSERT(r > 0, "grain radius must be positive");
     const double mass =
         options_.mass_scaling * options_.density_kg_per_m3 * 4.0 / 3.0 * kPi * r * r * r;
-    inv_mass_[i] = 1.0 / mass;
-    inv_inertia_[i] = 1.0 / (0.4 * mass * r * r);
+    Motion(i)[kInvMass] = 1.0 / mass;
+    Motion(i)[kInvInertia] = 1.0 / (0.4 * mass * r * r);
     r_min = std::min(r_min, r);
     r_sum += r;
   }
@@ -125,7 +134,34 @@ System::System(Options options, LawSetup law, Walls walls, std::vector<double> x
   ComputeForces(1);
 }
 
-double System::Mass(int i) const { return 1.0 / inv_mass_[i]; }
+static_assert(detail::kPositionFields == 4 && detail::kMotionFields == 8,
+              "the strides of System::Position and System::Motion (dem.h)");
+
+double System::Mass(int i) const { return 1.0 / Motion(i)[kInvMass]; }
+
+std::vector<double> System::x() const { return Field(position_, detail::kPositionFields, kX); }
+std::vector<double> System::y() const { return Field(position_, detail::kPositionFields, kY); }
+std::vector<double> System::z() const { return Field(position_, detail::kPositionFields, kZ); }
+std::vector<double> System::radius() const {
+  return Field(position_, detail::kPositionFields, kRadius);
+}
+std::vector<double> System::vx() const { return Field(motion_, detail::kMotionFields, kVx); }
+std::vector<double> System::vy() const { return Field(motion_, detail::kMotionFields, kVy); }
+std::vector<double> System::vz() const { return Field(motion_, detail::kMotionFields, kVz); }
+
+std::vector<double> System::Field(const std::vector<double>& records, int stride, int field) const {
+  std::vector<double> values(size_);
+  for (int i = 0; i < size_; ++i) values[i] = records[static_cast<std::size_t>(stride) * i + field];
+  return values;
+}
+
+void System::SetVelocity(int i, double vx_m_per_s, double vy_m_per_s, double vz_m_per_s) {
+  MPDEM_ASSERT(i >= 0 && i < size_, "grain index out of range");
+  double* g = Motion(i);
+  g[kVx] = vx_m_per_s;
+  g[kVy] = vy_m_per_s;
+  g[kVz] = vz_m_per_s;
+}
 
 double System::EffectiveStrain(double strain, float strain_max) const {
   const double s = options_.unloading_stiffness_ratio;
@@ -148,9 +184,9 @@ void System::BuildNeighbours(int threads) {
           std::numeric_limits<double>::infinity()};
   Vec3 hi{-lo.x, -lo.y, -lo.z};
   for (int i = 0; i < n; ++i) {
-    r_max = std::max(r_max, radius_[i]);
-    lo = {std::min(lo.x, x_[i]), std::min(lo.y, y_[i]), std::min(lo.z, z_[i])};
-    hi = {std::max(hi.x, x_[i]), std::max(hi.y, y_[i]), std::max(hi.z, z_[i])};
+    r_max = std::max(r_max, Position(i)[kRadius]);
+    lo = {std::min(lo.x, Position(i)[kX]), std::min(lo.y, Position(i)[kY]), std::min(lo.z, Position(i)[kZ])};
+    hi = {std::max(hi.x, Position(i)[kX]), std::max(hi.y, Position(i)[kY]), std::max(hi.z, Position(i)[kZ])};
   }
   list_margin_m_ = skin_m_;
   const double cell = 2.0 * r_max * (1.0 + list_reach_) + skin_m_;
@@ -168,8 +204,8 @@ void System::BuildNeighbours(int threads) {
   std::vector<std::int32_t> cell_start(ncell + 1, 0), cell_grain(n);
   std::vector<std::int32_t> grain_cell(n);
   for (int i = 0; i < n; ++i) {
-    const int c = (cell_of(z_[i], lo.z, sz, nz) * ny + cell_of(y_[i], lo.y, sy, ny)) * nx +
-                  cell_of(x_[i], lo.x, sx, nx);
+    const int c = (cell_of(Position(i)[kZ], lo.z, sz, nz) * ny + cell_of(Position(i)[kY], lo.y, sy, ny)) * nx +
+                  cell_of(Position(i)[kX], lo.x, sx, nx);
     grain_cell[i] = c;
     ++cell_start[c + 1];
   }
@@ -192,7 +228,7 @@ void System::BuildNeighbours(int threads) {
     const std::size_t first = mine.size();
     const int c = grain_cell[i];
     const int ix = c % nx, iy = (c / nx) % ny, iz = c / (nx * ny);
-    const double xi = x_[i], yi = y_[i], zi = z_[i], ri = radius_[i];
+    const double xi = Position(i)[kX], yi = Position(i)[kY], zi = Position(i)[kZ], ri = Position(i)[kRadius];
     for (int kz = std::max(0, iz - 1); kz <= std::min(nz - 1, iz + 1); ++kz)
       for (int ky = std::max(0, iy - 1); ky <= std::min(ny - 1, iy + 1); ++ky)
         for (int kx = std::max(0, ix - 1); kx <= std::min(nx - 1, ix + 1); ++kx) {
@@ -200,8 +236,8 @@ void System::BuildNeighbours(int threads) {
           for (int q = cell_start[cc]; q < cell_start[cc + 1]; ++q) {
             const int j = cell_grain[q];
             if (j <= i) continue;
-            const double cut = (ri + radius_[j]) * (1.0 + reach) + skin;
-            const double dx = x_[j] - xi, dy = y_[j] - yi, dz = z_[j] - zi;
+            const double cut = (ri + Position(j)[kRadius]) * (1.0 + reach) + skin;
+            const double dx = Position(j)[kX] - xi, dy = Position(j)[kY] - yi, dz = Position(j)[kZ] - zi;
             if (dx * dx + dy * dy + dz * dz < cut * cut) mine.push_back(static_cast<std::uint32_t>(j));
           }
         }
@@ -270,17 +306,15 @@ void System::BuildNeighbours(int threads) {
   y0_.resize(n);
   z0_.resize(n);
   for (int i = 0; i < n; ++i) {
-    x0_[i] = static_cast<float>(x_[i]);
-    y0_[i] = static_cast<float>(y_[i]);
-    z0_[i] = static_cast<float>(z_[i]);
+    x0_[i] = static_cast<float>(Position(i)[kX]);
+    y0_[i] = static_cast<float>(Position(i)[kY]);
+    z0_[i] = static_cast<float>(Position(i)[kZ]);
   }
   moved_past_skin_ = false;
 }
 
 detail::PairGrains System::PairGrainArrays() const {
-  return detail::PairGrains{x_.data(),  y_.data(),      z_.data(),        vx_.data(),
-                            vy_.data(), vz_.data(),     wx_.data(),       wy_.data(),
-                            wz_.data(), radius_.data(), inv_mass_.data(), theta_.data()};
+  return detail::PairGrains{position_.data(), motion_.data(), theta_.data()};
 }
 
 // The pairs of grain block b (kBlock grains) and, in `lower`, the lower grain of each.
@@ -350,7 +384,7 @@ void System::Pass1(int threads) {
         for (auto* v : {&strain, &eta, &eta_p, &force}) v->resize(entries);
         dest.resize(entries);
       }
-      for (int q = 0; q < kLanes; ++q) radius[q] = q < used ? radius_[i_begin + q] : 1.0;
+      for (int q = 0; q < kLanes; ++q) radius[q] = q < used ? Position(i_begin + q)[kRadius] : 1.0;
       // Fills the chunk's rows and evaluates the law. With shortcuts, a wall more than a grain
       // diameter from the centre (eps < -1) is left out (its row -inf) without forming its
       // strain: exact as long as beta theta < 1 (then eta = eps_eff + beta theta < 0, and
@@ -370,7 +404,7 @@ void System::Pass1(int threads) {
             strain[e] = slots_[4 * k + 0];
             dest[e] = 4 * k + 1;
           }
-          const double xi = x_[i], yi = y_[i], zi = z_[i], ri = radius_[i];
+          const double xi = Position(i)[kX], yi = Position(i)[kY], zi = Position(i)[kZ], ri = Position(i)[kRadius];
           auto wall = [&](int w, double distance_m) {
             const double eps = (ri - distance_m) / ri;
             max_strain = std::max(max_strain, eps);
@@ -508,10 +542,9 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
                                              options_.friction_wall,
                                              dt_s,
                                              coulomb};
-  const detail::WallGrains wall_grains{radius_.data(),   theta_.data(),  tau_.data(),
-                                       sum_eta_p_.data(), pressure_.data(), inv_mass_.data(),
-                                       vx_.data(),       vy_.data(),     vz_.data(),
-                                       wx_.data(),       wy_.data(),     wz_.data(),
+  const detail::WallGrains wall_grains{position_.data(),  motion_.data(),
+                                       theta_.data(),     tau_.data(),
+                                       sum_eta_p_.data(), pressure_.data(),
                                        wall_strain_max_.data(), wall_spring_.data()};
 #pragma omp parallel num_threads(threads) reduction(max : max_k_over_m, moved)
   {
@@ -529,7 +562,7 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
         double* sum = &sums[7 * static_cast<std::size_t>(c - i_begin)];
         // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair
         // (c, j), c < j: c gets F and r_c n x F (pass 2 stored n x F).
-        double fx = 0.0, fy = 0.0, fz = -gravity / (inv_mass_[c] * mass_scaling);
+        double fx = 0.0, fy = 0.0, fz = -gravity / (Motion(c)[kInvMass] * mass_scaling);
         double gx = 0.0, gy = 0.0, gz = 0.0, k_sum = 0.0;
         for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
           const std::uint32_t k = upper_pair[u];
@@ -560,8 +593,8 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
         // reach (eps <= 0 and eps + beta theta <= 0, so eps_eff <= eps gives no force either)
         // only clears its spring. Most grains are far from every wall: the shortcut (no sqrt,
         // no division) takes the same decision whenever the surface is beyond the bulging reach.
-        const double rc = radius_[c], theta_c = theta_[c];
-        const double xc = x_[c], yc = y_[c], zc = z_[c];
+        const double rc = Position(c)[kRadius], theta_c = theta_[c];
+        const double xc = Position(c)[kX], yc = Position(c)[kY], zc = Position(c)[kZ];
         const double reach = rc * (1.0 + std::max(0.0, beta * theta_c));
         auto clear = [&](int w) {
           float* spring = &wall_spring_[3 * (c * kWalls + w)];
@@ -606,7 +639,7 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
       std::size_t next = 0;
       for (int c = i_begin; c < i_end; ++c) {
         const double* sum = &sums[7 * static_cast<std::size_t>(c - i_begin)];
-        const double rc = radius_[c], inv_mass_c = inv_mass_[c];
+        const double rc = Position(c)[kRadius], inv_mass_c = Motion(c)[kInvMass];
         Vec3 force{sum[0], sum[1], sum[2]};
         Vec3 torque = rc * Vec3{sum[3], sum[4], sum[5]};
         double k_sum = sum[6];
@@ -623,18 +656,18 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
         fz_[c] = force.z;
         max_k_over_m = std::max(max_k_over_m, k_sum * inv_mass_c);
         if (integrate) {
-          vx_[c] += dt_s * inv_mass_c * force.x;
-          vy_[c] += dt_s * inv_mass_c * force.y;
-          vz_[c] += dt_s * inv_mass_c * force.z;
-          wx_[c] += dt_s * inv_inertia_[c] * torque.x;
-          wy_[c] += dt_s * inv_inertia_[c] * torque.y;
-          wz_[c] += dt_s * inv_inertia_[c] * torque.z;
+          Motion(c)[kVx] += dt_s * inv_mass_c * force.x;
+          Motion(c)[kVy] += dt_s * inv_mass_c * force.y;
+          Motion(c)[kVz] += dt_s * inv_mass_c * force.z;
+          Motion(c)[kWx] += dt_s * Motion(c)[kInvInertia] * torque.x;
+          Motion(c)[kWy] += dt_s * Motion(c)[kInvInertia] * torque.y;
+          Motion(c)[kWz] += dt_s * Motion(c)[kInvInertia] * torque.z;
           // Positions in the same pass: no grain's pass 3 reads another grain's position (the
           // torque arms are stored), so moving c now changes nothing but saves a sweep.
-          x_[c] += dt_s * vx_[c];
-          y_[c] += dt_s * vy_[c];
-          z_[c] += dt_s * vz_[c];
-          const double dx = x_[c] - x0_[c], dy = y_[c] - y0_[c], dz = z_[c] - z0_[c];
+          Position(c)[kX] += dt_s * Motion(c)[kVx];
+          Position(c)[kY] += dt_s * Motion(c)[kVy];
+          Position(c)[kZ] += dt_s * Motion(c)[kVz];
+          const double dx = Position(c)[kX] - x0_[c], dy = Position(c)[kY] - y0_[c], dz = Position(c)[kZ] - z0_[c];
           if (dx * dx + dy * dy + dz * dz > moved_limit2) moved = 1;
         }
       }
@@ -701,14 +734,14 @@ Measures System::Measure() const {
   double overlap_sum = 0.0;
   for (int i = 0; i < n; ++i) {
     m.kinetic_energy_J +=
-        0.5 / inv_mass_[i] * (vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i]) +
-        0.5 / inv_inertia_[i] * (wx_[i] * wx_[i] + wy_[i] * wy_[i] + wz_[i] * wz_[i]);
+        0.5 / Motion(i)[kInvMass] * (Motion(i)[kVx] * Motion(i)[kVx] + Motion(i)[kVy] * Motion(i)[kVy] + Motion(i)[kVz] * Motion(i)[kVz]) +
+        0.5 / Motion(i)[kInvInertia] * (Motion(i)[kWx] * Motion(i)[kWx] + Motion(i)[kWy] * Motion(i)[kWy] + Motion(i)[kWz] * Motion(i)[kWz]);
     m.max_speed_m_per_s = std::max(m.max_speed_m_per_s,
-                                   std::sqrt(vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i]));
+                                   std::sqrt(Motion(i)[kVx] * Motion(i)[kVx] + Motion(i)[kVy] * Motion(i)[kVy] + Motion(i)[kVz] * Motion(i)[kVz]));
     for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k) {
       const std::uint32_t j = pair_j_[k];
-      const double dx = x_[j] - x_[i], dy = y_[j] - y_[i], dz = z_[j] - z_[i];
-      const double length = radius_[i] + radius_[j];
+      const double dx = Position(j)[kX] - Position(i)[kX], dy = Position(j)[kY] - Position(i)[kY], dz = Position(j)[kZ] - Position(i)[kZ];
+      const double length = Position(i)[kRadius] + Position(j)[kRadius];
       const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
       if (eps > 0.0) {
         contact_ends += 2;
@@ -716,14 +749,14 @@ Measures System::Measure() const {
         m.max_overlap = std::max(m.max_overlap, eps);
       }
     }
-    const double r = radius_[i];
+    const double r = Position(i)[kRadius];
     if (walls_.cylinder)
       m.max_overlap =
           std::max(m.max_overlap,
-                   (r - (walls_.cylinder_radius_m - std::sqrt(x_[i] * x_[i] + y_[i] * y_[i]))) / r);
+                   (r - (walls_.cylinder_radius_m - std::sqrt(Position(i)[kX] * Position(i)[kX] + Position(i)[kY] * Position(i)[kY]))) / r);
     if (walls_.bottom)
-      m.max_overlap = std::max(m.max_overlap, (r - (z_[i] - walls_.bottom_z_m)) / r);
-    if (walls_.ram) m.max_overlap = std::max(m.max_overlap, (r - (walls_.ram_z_m - z_[i])) / r);
+      m.max_overlap = std::max(m.max_overlap, (r - (Position(i)[kZ] - walls_.bottom_z_m)) / r);
+    if (walls_.ram) m.max_overlap = std::max(m.max_overlap, (r - (walls_.ram_z_m - Position(i)[kZ])) / r);
   }
   m.contacts = contact_ends / 2;
   m.coordination = n > 0 ? static_cast<double>(contact_ends) / n : 0.0;
@@ -736,8 +769,8 @@ std::vector<std::pair<int, int>> System::BruteForcePairs(double cutoff_margin_m)
   const int n = size();
   for (int i = 0; i < n; ++i)
     for (int j = i + 1; j < n; ++j) {
-      const double cut = (radius_[i] + radius_[j]) * (1.0 + list_reach_) + cutoff_margin_m;
-      const double dx = x_[j] - x_[i], dy = y_[j] - y_[i], dz = z_[j] - z_[i];
+      const double cut = (Position(i)[kRadius] + Position(j)[kRadius]) * (1.0 + list_reach_) + cutoff_margin_m;
+      const double dx = Position(j)[kX] - Position(i)[kX], dy = Position(j)[kY] - Position(i)[kY], dz = Position(j)[kZ] - Position(i)[kZ];
       if (dx * dx + dy * dy + dz * dz < cut * cut) pairs.emplace_back(i, j);
     }
   return pairs;
@@ -754,9 +787,7 @@ std::vector<std::pair<int, int>> System::ListedPairs() const {
 std::size_t System::MemoryBytes() const {
   std::size_t bytes = 0;
   for (const auto* v :
-       {&x_,           &y_,     &z_,   &vx_,       &vy_,        &vz_,     &wx_,
-        &wy_,          &wz_,    &fx_,  &fy_,       &fz_,        &radius_, &inv_mass_,
-        &inv_inertia_, &theta_, &tau_, &pressure_, &sum_eta_p_, &slots_})
+       {&position_, &motion_, &fx_, &fy_, &fz_, &theta_, &tau_, &pressure_, &sum_eta_p_, &slots_})
     bytes += v->capacity() * sizeof(double);
   for (const auto* v : {&x0_, &y0_, &z0_, &wall_strain_max_, &wall_spring_, &strain_max_,
                         &spring_x_, &spring_y_, &spring_z_, &torque_x_, &torque_y_, &torque_z_})

@@ -25,9 +25,7 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
   const double tangential_ratio = k.tangential_ratio, hertz_scale = k.hertz_scale;
   const double youngs = k.youngs_modulus_Pa, poisson = k.poisson_ratio;
   // Local copies: loads through pointers inside conditional code would block vectorisation.
-  const double *x = g.x, *y = g.y, *z = g.z, *vx = g.vx, *vy = g.vy, *vz = g.vz;
-  const double *wx = g.wx, *wy = g.wy, *wz = g.wz, *radius = g.radius, *inv_mass = g.inv_mass;
-  const double* theta = g.theta;
+  const double *position = g.position, *motion = g.motion, *theta = g.theta;
   double* slot = s.slot;
   float *torque_x = s.torque_x, *torque_y = s.torque_y, *torque_z = s.torque_z;
   float *spring_x = s.spring_x, *spring_y = s.spring_y, *spring_z = s.spring_z;
@@ -38,6 +36,7 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
   float *sx_here = spring_x + begin, *sy_here = spring_y + begin, *sz_here = spring_z + begin;
 #pragma omp simd
   for (std::int64_t p = 0; p < count; ++p) {
+    // Indices, not record pointers: GCC vectorises indexed loads (gathers), not pointer ones.
     const std::int64_t a = lower[p], c = upper_here[p];
     const double eps_eff = out[4 * p + 0], eps = out[4 * p + 3];
     const double theta_a = theta[a], theta_c = theta[c];
@@ -45,7 +44,7 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
     const bool seen = !((eps_eff <= 0.0) & (eps_eff + beta * std::max(theta_a, theta_c) <= 0.0));
     // F_ji of pass 1 from both sides (the same eps_eff: strain and memory are symmetric).
     const double f_multi = 0.5 * (out[4 * p + 1] + out[4 * p + 2]);
-    const double ra = radius[a], rc = radius[c], length = ra + rc;
+    const double ra = position[4 * a + kRadius], rc = position[4 * c + kRadius], length = ra + rc;
     const law::Grain grain_a{ra, 0.0, youngs, poisson};
     const law::Grain grain_c{rc, 0.0, youngs, poisson};
     const double hertz_a = law::HertzForce(hertz_scale, grain_a, eps_eff);
@@ -53,7 +52,7 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
     // The mean of the two grains' Hertz terms (the same number for equal radii).
     const double f_hertz = rc != ra ? 0.5 * (hertz_a + hertz_c) : hertz_a;
     const double f_elastic = f_multi + f_hertz;
-    const double dx = x[c] - x[a], dy = y[c] - y[a], dz = z[c] - z[a];
+    const double dx = position[4 * c + kX] - position[4 * a + kX], dy = position[4 * c + kY] - position[4 * a + kY], dz = position[4 * c + kZ] - position[4 * a + kZ];
     const double dist = std::sqrt(dx * dx + dy * dy + dz * dz);
     const bool active = seen & (f_elastic > 0.0) & (dist > 0.0);
     const double inv_dist = 1.0 / dist;
@@ -63,12 +62,13 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
     const double k_n =
         NormalStiffness(f_multi, f_hertz, eta, eps_eff, eps, length, floor, n_exp, s_unload);
     // sqrt(m_eff k_n), m_eff = 1 / (1/m_a + 1/m_c): the damping scale.
-    const double root_mk = std::sqrt(k_n / (inv_mass[a] + inv_mass[c]));
+    const double root_mk = std::sqrt(k_n / (motion[8 * a + kInvMass] + motion[8 * c + kInvMass]));
     // Velocity of c relative to a at the contact point: v_c - w_c x (r_c n) - v_a - w_a x (r_a n).
-    const double wax = wx[a], way = wy[a], waz = wz[a], wcx = wx[c], wcy = wy[c], wcz = wz[c];
-    const double vrx = (vx[c] - rc * (wcy * nz - wcz * ny)) - (vx[a] + ra * (way * nz - waz * ny));
-    const double vry = (vy[c] - rc * (wcz * nx - wcx * nz)) - (vy[a] + ra * (waz * nx - wax * nz));
-    const double vrz = (vz[c] - rc * (wcx * ny - wcy * nx)) - (vz[a] + ra * (wax * ny - way * nx));
+    const double wax = motion[8 * a + kWx], way = motion[8 * a + kWy], waz = motion[8 * a + kWz];
+    const double wcx = motion[8 * c + kWx], wcy = motion[8 * c + kWy], wcz = motion[8 * c + kWz];
+    const double vrx = (motion[8 * c + kVx] - rc * (wcy * nz - wcz * ny)) - (motion[8 * a + kVx] + ra * (way * nz - waz * ny));
+    const double vry = (motion[8 * c + kVy] - rc * (wcz * nx - wcx * nz)) - (motion[8 * a + kVy] + ra * (waz * nx - wax * nz));
+    const double vrz = (motion[8 * c + kVz] - rc * (wcx * ny - wcy * nx)) - (motion[8 * a + kVz] + ra * (wax * ny - way * nx));
     const double v_n = vrx * nx + vry * ny + vrz * nz;
     const double f_normal = std::max(0.0, f_elastic - two_zeta_n * root_mk * v_n);
     const double vtx = vrx - v_n * nx, vty = vry - v_n * ny, vtz = vrz - v_n * nz;
@@ -106,7 +106,7 @@ __attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, dou
                                                         const std::uint32_t* upper,
                                                         std::uint32_t begin, std::uint32_t end,
                                                         float* strain_max, double* slot) {
-  const double *x = g.x, *y = g.y, *z = g.z, *radius = g.radius;
+  const double* position = g.position;
   const std::int64_t count = static_cast<std::int64_t>(end) - begin;
   const std::uint32_t* upper_here = upper + begin;
   float* max_here = strain_max + begin;
@@ -115,9 +115,10 @@ __attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, dou
   double largest = -std::numeric_limits<double>::infinity();
 #pragma omp simd reduction(max : largest)
   for (std::int64_t p = 0; p < count; ++p) {
+    // Indices, not record pointers: GCC vectorises indexed loads (gathers), not pointer ones.
     const std::int64_t a = lower[p], c = upper_here[p];
-    const double dx = x[c] - x[a], dy = y[c] - y[a], dz = z[c] - z[a];
-    const double length = radius[a] + radius[c];
+    const double dx = position[4 * c + kX] - position[4 * a + kX], dy = position[4 * c + kY] - position[4 * a + kY], dz = position[4 * c + kZ] - position[4 * a + kZ];
+    const double length = position[4 * a + kRadius] + position[4 * c + kRadius];
     const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
     largest = std::max(largest, eps);
     const float updated = UpdatedStrainMax(eps, max_here[p]);

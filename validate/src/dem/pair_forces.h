@@ -9,12 +9,13 @@
 
 #include <cstdint>
 
+#include "grain_record.h"
+
 namespace mpdem::validate::dem::detail {
 
-// Grain arrays (structure of arrays, indexed by grain).
+// The grain records (grain_record.h; grain i at position + 4 i and motion + 8 i) and theta.
 struct PairGrains {
-  const double *x, *y, *z, *vx, *vy, *vz, *wx, *wy, *wz;
-  const double *radius, *inv_mass, *theta;
+  const double *position, *motion, *theta;
 };
 
 // Per-pair arrays, indexed by pair k. On entry slot[4k..4k+3] = eps_eff, F_ji of the lower

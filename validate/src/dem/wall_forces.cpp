@@ -53,14 +53,14 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
                *nzs = c.nz.data(), *wall_vz = c.wall_vz.data();
   double *eps_of = c.eps.data(), *eps_eff_of = c.eps_eff.data(), *eta_of = c.eta.data();
   double* eta_p = c.eta_p.data();
-  const double *radius = g.radius, *theta = g.theta;
+  const double *position = g.position, *motion = g.motion, *theta = g.theta;
   const float* strain_max = g.wall_strain_max;
   // Strains and eta of every contact (32-bit indices: the gathers vectorise).
 #pragma omp simd
   for (std::int64_t q = 0; q < count; ++q) {
     const int i = static_cast<int>(grain[q]);
     const int slot = i * kWallsPerGrain + static_cast<int>(wall[q]);
-    const double rc = radius[i];
+    const double rc = position[4 * i + kRadius];
     const double eps = (rc - distance[q]) / rc;
     const double eps_eff = EffectiveStrain(eps, strain_max[slot], s_unload, permanent);
     eps_of[q] = eps;
@@ -70,8 +70,6 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
   // eta^p of every contact in one batch (eta <= 0 stays 0), as pass 1 evaluated it.
   VectorPow{}(eta_p, static_cast<int>(count), lp.p);
   const double *tau = g.tau, *sum_eta_p = g.sum_eta_p, *pressure = g.pressure;
-  const double *inv_mass = g.inv_mass, *vx = g.vx, *vy = g.vy, *vz = g.vz;
-  const double *wx = g.wx, *wy = g.wy, *wz = g.wz;
   float* spring = g.wall_spring;
   double *active_out = c.active.data(), *fx = c.fx.data(), *fy = c.fy.data(), *fz = c.fz.data();
   double *tx = c.tx.data(), *ty = c.ty.data(), *tz = c.tz.data();
@@ -82,7 +80,7 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
   for (std::int64_t q = 0; q < count; ++q) {
     const int i = static_cast<int>(grain[q]);
     const int slot = i * kWallsPerGrain + static_cast<int>(wall[q]);
-    const double rc = radius[i], theta_c = theta[i];
+    const double rc = position[4 * i + kRadius], theta_c = theta[i];
     const double eps = eps_of[q], eps_eff = eps_eff_of[q], eta = eta_of[q];
     const law::GrainState<double> state{theta_c, tau[i], sum_eta_p[i], pressure[i]};
     const law::Grain grain_c{rc, bulk, youngs, poisson};
@@ -93,14 +91,14 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
     const bool active = ((eta > 0.0) | (eps_eff > 0.0)) & (f_elastic > 0.0);
     const double k_n =
         NormalStiffness(f_multi, f_hertz, eta, eps_eff, eps, rc, floor, n_exp, s_unload);
-    const double root_mk = std::sqrt(k_n / inv_mass[i]);
+    const double root_mk = std::sqrt(k_n / motion[8 * i + kInvMass]);
     const double nx = nxs[q], ny = nys[q], nz = nzs[q];
     // v_rel = v_wall - (v_c + w_c x (r_c n)).
     const double rx = rc * nx, ry = rc * ny, rz = rc * nz;
-    const double wcx = wx[i], wcy = wy[i], wcz = wz[i];
-    const double vrx = 0.0 - (vx[i] + (wcy * rz - wcz * ry));
-    const double vry = 0.0 - (vy[i] + (wcz * rx - wcx * rz));
-    const double vrz = wall_vz[q] - (vz[i] + (wcx * ry - wcy * rx));
+    const double wcx = motion[8 * i + kWx], wcy = motion[8 * i + kWy], wcz = motion[8 * i + kWz];
+    const double vrx = 0.0 - (motion[8 * i + kVx] + (wcy * rz - wcz * ry));
+    const double vry = 0.0 - (motion[8 * i + kVy] + (wcz * rx - wcx * rz));
+    const double vrz = wall_vz[q] - (motion[8 * i + kVz] + (wcx * ry - wcy * rx));
     const double v_n = vrx * nx + vry * ny + vrz * nz;
     const double f_normal = std::max(0.0, f_elastic - 2.0 * zeta_n * root_mk * v_n);
     const double vtx = vrx - v_n * nx, vty = vry - v_n * ny, vtz = vrz - v_n * nz;

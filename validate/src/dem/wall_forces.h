@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "grain_record.h"
 #include "mpdem/calibrate/multipoint_law.h"
 
 namespace mpdem::validate::dem::detail {
@@ -25,10 +26,11 @@ struct WallConstants {
   bool coulomb;
 };
 
-// Grain arrays (by grain index) and the wall history ([grain * 3 + wall], springs * 3).
+// The grain records (grain_record.h), theta and the law's per-grain sums (by grain index) and
+// the wall history ([grain * 3 + wall], springs * 3).
 struct WallGrains {
-  const double *radius, *theta, *tau, *sum_eta_p, *pressure, *inv_mass;
-  const double *vx, *vy, *vz, *wx, *wy, *wz;
+  const double *position, *motion;  // grain i at position + 4 i and motion + 8 i
+  const double *theta, *tau, *sum_eta_p, *pressure;
   const float* wall_strain_max;
   float* wall_spring;
 };

@@ -1,7 +1,8 @@
 // DEM kernel for bulk die compaction with the multipoint contact law (DESIGN.md section 6).
 //
-// Grains are spheres stored as a structure of arrays. Neighbours come from linked cells with
-// a Verlet skin (rebuilt when a grain has moved more than half the skin) in a half list: each
+// Grains are spheres, with records of the fields the pair passes read (position and motion,
+// validate/src/dem/grain_record.h), the other per-grain data in arrays. Neighbours come from
+// linked cells with a Verlet skin (rebuilt when a grain has moved more than half the skin) in a half list: each
 // pair (i < j) is stored once, with its contact history (largest strain, tangential spring),
 // and every grain also lists the pairs where it is the upper index. A step is four passes,
 // each writing only what it owns, so results are bitwise identical for any thread count:
@@ -138,7 +139,7 @@ class System {
   // Forces of the current configuration (dt = 0 for the history), without moving.
   void ComputeForces(int threads);
 
-  int size() const { return static_cast<int>(x_.size()); }
+  int size() const { return size_; }
   double time_s() const { return time_s_; }
   double dt_s() const { return dt_s_; }
   std::int64_t steps() const { return steps_; }
@@ -151,18 +152,21 @@ class System {
   double max_contact_strain() const { return max_contact_strain_; }  // over the whole run
   const PassSeconds& pass_seconds() const { return pass_seconds_; }
 
-  const std::vector<double>& x() const { return x_; }
-  const std::vector<double>& y() const { return y_; }
-  const std::vector<double>& z() const { return z_; }
-  const std::vector<double>& radius() const { return radius_; }
+  // Per-grain fields as arrays by grain index: copies out of the grain records (for outputs
+  // and tests; the kernel's own loops read the records).
+  std::vector<double> x() const;
+  std::vector<double> y() const;
+  std::vector<double> z() const;
+  std::vector<double> radius() const;
   const std::vector<double>& theta() const { return theta_; }
+  std::vector<double> vx() const;
+  std::vector<double> vy() const;
+  std::vector<double> vz() const;
   const std::vector<double>& tau() const { return tau_; }
   const std::vector<double>& fx() const { return fx_; }
   const std::vector<double>& fy() const { return fy_; }
   const std::vector<double>& fz() const { return fz_; }
-  std::vector<double>& vx() { return vx_; }
-  std::vector<double>& vy() { return vy_; }
-  std::vector<double>& vz() { return vz_; }
+  void SetVelocity(int i, double vx_m_per_s, double vy_m_per_s, double vz_m_per_s);
   double Mass(int i) const;  // scaled mass (kg)
 
   // Serial, fixed order: kinetic energy, coordination, overlaps.
@@ -186,16 +190,23 @@ class System {
   void Pass2(int threads, double dt_s);
   void Pass3(int threads, double dt_s, bool integrate);
   double EffectiveStrain(double strain, float strain_max) const;
+  std::vector<double> Field(const std::vector<double>& records, int stride, int field) const;
+  // Grain i's records (validate/src/dem/grain_record.h: kX ... kRadius, kVx ... kInvInertia).
+  double* Position(int i) { return position_.data() + 4 * static_cast<std::size_t>(i); }
+  const double* Position(int i) const { return position_.data() + 4 * static_cast<std::size_t>(i); }
+  double* Motion(int i) { return motion_.data() + 8 * static_cast<std::size_t>(i); }
+  const double* Motion(int i) const { return motion_.data() + 8 * static_cast<std::size_t>(i); }
 
   Options options_;
   LawSetup law_;
   Walls walls_;
   double bulk_modulus_Pa_ = 0.0;
   double stiffness_exponent_ = 1.5;
-  // Grains.
-  std::vector<double> x_, y_, z_, vx_, vy_, vz_, wx_, wy_, wz_;
+  // Grains: two records per grain, position (x, y, z, radius) and motion (velocity, 1/mass,
+  // angular velocity, 1/inertia) (grain_record.h: 4 and 8 doubles), the rest in arrays.
+  int size_ = 0;
+  std::vector<double> position_, motion_;
   std::vector<double> fx_, fy_, fz_;
-  std::vector<double> radius_, inv_mass_, inv_inertia_;
   std::vector<double> theta_, tau_, pressure_, sum_eta_p_;
   std::vector<float> x0_, y0_, z0_;  // positions at the last neighbour build
   bool moved_past_skin_ = false;     // some grain moved > skin/2 since the last build
