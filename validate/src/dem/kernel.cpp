@@ -184,9 +184,10 @@ void System::BuildNeighbours(int threads) {
           std::numeric_limits<double>::infinity()};
   Vec3 hi{-lo.x, -lo.y, -lo.z};
   for (int i = 0; i < n; ++i) {
-    r_max = std::max(r_max, Position(i)[kRadius]);
-    lo = {std::min(lo.x, Position(i)[kX]), std::min(lo.y, Position(i)[kY]), std::min(lo.z, Position(i)[kZ])};
-    hi = {std::max(hi.x, Position(i)[kX]), std::max(hi.y, Position(i)[kY]), std::max(hi.z, Position(i)[kZ])};
+    const double* pi = Position(i);
+    r_max = std::max(r_max, pi[kRadius]);
+    lo = {std::min(lo.x, pi[kX]), std::min(lo.y, pi[kY]), std::min(lo.z, pi[kZ])};
+    hi = {std::max(hi.x, pi[kX]), std::max(hi.y, pi[kY]), std::max(hi.z, pi[kZ])};
   }
   list_margin_m_ = skin_m_;
   const double cell = 2.0 * r_max * (1.0 + list_reach_) + skin_m_;
@@ -204,8 +205,9 @@ void System::BuildNeighbours(int threads) {
   std::vector<std::int32_t> cell_start(ncell + 1, 0), cell_grain(n);
   std::vector<std::int32_t> grain_cell(n);
   for (int i = 0; i < n; ++i) {
-    const int c = (cell_of(Position(i)[kZ], lo.z, sz, nz) * ny + cell_of(Position(i)[kY], lo.y, sy, ny)) * nx +
-                  cell_of(Position(i)[kX], lo.x, sx, nx);
+    const double* pi = Position(i);
+    const int c = (cell_of(pi[kZ], lo.z, sz, nz) * ny + cell_of(pi[kY], lo.y, sy, ny)) * nx +
+                  cell_of(pi[kX], lo.x, sx, nx);
     grain_cell[i] = c;
     ++cell_start[c + 1];
   }
@@ -228,7 +230,8 @@ void System::BuildNeighbours(int threads) {
     const std::size_t first = mine.size();
     const int c = grain_cell[i];
     const int ix = c % nx, iy = (c / nx) % ny, iz = c / (nx * ny);
-    const double xi = Position(i)[kX], yi = Position(i)[kY], zi = Position(i)[kZ], ri = Position(i)[kRadius];
+    const double xi = Position(i)[kX], yi = Position(i)[kY], zi = Position(i)[kZ],
+                 ri = Position(i)[kRadius];
     for (int kz = std::max(0, iz - 1); kz <= std::min(nz - 1, iz + 1); ++kz)
       for (int ky = std::max(0, iy - 1); ky <= std::min(ny - 1, iy + 1); ++ky)
         for (int kx = std::max(0, ix - 1); kx <= std::min(nx - 1, ix + 1); ++kx) {
@@ -236,13 +239,16 @@ void System::BuildNeighbours(int threads) {
           for (int q = cell_start[cc]; q < cell_start[cc + 1]; ++q) {
             const int j = cell_grain[q];
             if (j <= i) continue;
-            const double cut = (ri + Position(j)[kRadius]) * (1.0 + reach) + skin;
-            const double dx = Position(j)[kX] - xi, dy = Position(j)[kY] - yi, dz = Position(j)[kZ] - zi;
-            if (dx * dx + dy * dy + dz * dz < cut * cut) mine.push_back(static_cast<std::uint32_t>(j));
+            const double* pj = Position(j);
+            const double cut = (ri + pj[kRadius]) * (1.0 + reach) + skin;
+            const double dx = pj[kX] - xi, dy = pj[kY] - yi, dz = pj[kZ] - zi;
+            if (dx * dx + dy * dy + dz * dz < cut * cut)
+              mine.push_back(static_cast<std::uint32_t>(j));
           }
         }
     for (std::size_t a = first + 1; a < mine.size(); ++a)
-      for (std::size_t b = a; b > first && mine[b - 1] > mine[b]; --b) std::swap(mine[b - 1], mine[b]);
+      for (std::size_t b = a; b > first && mine[b - 1] > mine[b]; --b)
+        std::swap(mine[b - 1], mine[b]);
     lower_count[i + 1] = mine.size() - first;
   }
   for (int i = 0; i < n; ++i) lower_count[i + 1] += lower_count[i];
@@ -404,7 +410,8 @@ void System::Pass1(int threads) {
             strain[e] = slots_[4 * k + 0];
             dest[e] = 4 * k + 1;
           }
-          const double xi = Position(i)[kX], yi = Position(i)[kY], zi = Position(i)[kZ], ri = Position(i)[kRadius];
+          const double xi = Position(i)[kX], yi = Position(i)[kY], zi = Position(i)[kZ],
+                       ri = Position(i)[kRadius];
           auto wall = [&](int w, double distance_m) {
             const double eps = (ri - distance_m) / ri;
             max_strain = std::max(max_strain, eps);
@@ -656,18 +663,19 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
         fz_[c] = force.z;
         max_k_over_m = std::max(max_k_over_m, k_sum * inv_mass_c);
         if (integrate) {
-          Motion(c)[kVx] += dt_s * inv_mass_c * force.x;
-          Motion(c)[kVy] += dt_s * inv_mass_c * force.y;
-          Motion(c)[kVz] += dt_s * inv_mass_c * force.z;
-          Motion(c)[kWx] += dt_s * Motion(c)[kInvInertia] * torque.x;
-          Motion(c)[kWy] += dt_s * Motion(c)[kInvInertia] * torque.y;
-          Motion(c)[kWz] += dt_s * Motion(c)[kInvInertia] * torque.z;
+          double *pc = Position(c), *mc = Motion(c);
+          mc[kVx] += dt_s * inv_mass_c * force.x;
+          mc[kVy] += dt_s * inv_mass_c * force.y;
+          mc[kVz] += dt_s * inv_mass_c * force.z;
+          mc[kWx] += dt_s * mc[kInvInertia] * torque.x;
+          mc[kWy] += dt_s * mc[kInvInertia] * torque.y;
+          mc[kWz] += dt_s * mc[kInvInertia] * torque.z;
           // Positions in the same pass: no grain's pass 3 reads another grain's position (the
           // torque arms are stored), so moving c now changes nothing but saves a sweep.
-          Position(c)[kX] += dt_s * Motion(c)[kVx];
-          Position(c)[kY] += dt_s * Motion(c)[kVy];
-          Position(c)[kZ] += dt_s * Motion(c)[kVz];
-          const double dx = Position(c)[kX] - x0_[c], dy = Position(c)[kY] - y0_[c], dz = Position(c)[kZ] - z0_[c];
+          pc[kX] += dt_s * mc[kVx];
+          pc[kY] += dt_s * mc[kVy];
+          pc[kZ] += dt_s * mc[kVz];
+          const double dx = pc[kX] - x0_[c], dy = pc[kY] - y0_[c], dz = pc[kZ] - z0_[c];
           if (dx * dx + dy * dy + dz * dz > moved_limit2) moved = 1;
         }
       }
@@ -733,15 +741,15 @@ Measures System::Measure() const {
   std::int64_t contact_ends = 0;
   double overlap_sum = 0.0;
   for (int i = 0; i < n; ++i) {
-    m.kinetic_energy_J +=
-        0.5 / Motion(i)[kInvMass] * (Motion(i)[kVx] * Motion(i)[kVx] + Motion(i)[kVy] * Motion(i)[kVy] + Motion(i)[kVz] * Motion(i)[kVz]) +
-        0.5 / Motion(i)[kInvInertia] * (Motion(i)[kWx] * Motion(i)[kWx] + Motion(i)[kWy] * Motion(i)[kWy] + Motion(i)[kWz] * Motion(i)[kWz]);
-    m.max_speed_m_per_s = std::max(m.max_speed_m_per_s,
-                                   std::sqrt(Motion(i)[kVx] * Motion(i)[kVx] + Motion(i)[kVy] * Motion(i)[kVy] + Motion(i)[kVz] * Motion(i)[kVz]));
+    const double *pi = Position(i), *mi = Motion(i);
+    const double vx = mi[kVx], vy = mi[kVy], vz = mi[kVz], wx = mi[kWx], wy = mi[kWy], wz = mi[kWz];
+    m.kinetic_energy_J += 0.5 / mi[kInvMass] * (vx * vx + vy * vy + vz * vz) +
+                          0.5 / mi[kInvInertia] * (wx * wx + wy * wy + wz * wz);
+    m.max_speed_m_per_s = std::max(m.max_speed_m_per_s, std::sqrt(vx * vx + vy * vy + vz * vz));
     for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k) {
-      const std::uint32_t j = pair_j_[k];
-      const double dx = Position(j)[kX] - Position(i)[kX], dy = Position(j)[kY] - Position(i)[kY], dz = Position(j)[kZ] - Position(i)[kZ];
-      const double length = Position(i)[kRadius] + Position(j)[kRadius];
+      const double* pj = Position(static_cast<int>(pair_j_[k]));
+      const double dx = pj[kX] - pi[kX], dy = pj[kY] - pi[kY], dz = pj[kZ] - pi[kZ];
+      const double length = pi[kRadius] + pj[kRadius];
       const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
       if (eps > 0.0) {
         contact_ends += 2;
@@ -749,14 +757,12 @@ Measures System::Measure() const {
         m.max_overlap = std::max(m.max_overlap, eps);
       }
     }
-    const double r = Position(i)[kRadius];
+    const double r = pi[kRadius], x = pi[kX], y = pi[kY], z = pi[kZ];
     if (walls_.cylinder)
       m.max_overlap =
-          std::max(m.max_overlap,
-                   (r - (walls_.cylinder_radius_m - std::sqrt(Position(i)[kX] * Position(i)[kX] + Position(i)[kY] * Position(i)[kY]))) / r);
-    if (walls_.bottom)
-      m.max_overlap = std::max(m.max_overlap, (r - (Position(i)[kZ] - walls_.bottom_z_m)) / r);
-    if (walls_.ram) m.max_overlap = std::max(m.max_overlap, (r - (walls_.ram_z_m - Position(i)[kZ])) / r);
+          std::max(m.max_overlap, (r - (walls_.cylinder_radius_m - std::sqrt(x * x + y * y))) / r);
+    if (walls_.bottom) m.max_overlap = std::max(m.max_overlap, (r - (z - walls_.bottom_z_m)) / r);
+    if (walls_.ram) m.max_overlap = std::max(m.max_overlap, (r - (walls_.ram_z_m - z)) / r);
   }
   m.contacts = contact_ends / 2;
   m.coordination = n > 0 ? static_cast<double>(contact_ends) / n : 0.0;
@@ -769,8 +775,10 @@ std::vector<std::pair<int, int>> System::BruteForcePairs(double cutoff_margin_m)
   const int n = size();
   for (int i = 0; i < n; ++i)
     for (int j = i + 1; j < n; ++j) {
-      const double cut = (Position(i)[kRadius] + Position(j)[kRadius]) * (1.0 + list_reach_) + cutoff_margin_m;
-      const double dx = Position(j)[kX] - Position(i)[kX], dy = Position(j)[kY] - Position(i)[kY], dz = Position(j)[kZ] - Position(i)[kZ];
+      const double cut =
+          (Position(i)[kRadius] + Position(j)[kRadius]) * (1.0 + list_reach_) + cutoff_margin_m;
+      const double dx = Position(j)[kX] - Position(i)[kX], dy = Position(j)[kY] - Position(i)[kY],
+                   dz = Position(j)[kZ] - Position(i)[kZ];
       if (dx * dx + dy * dy + dz * dz < cut * cut) pairs.emplace_back(i, j);
     }
   return pairs;

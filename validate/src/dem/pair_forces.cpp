@@ -11,40 +11,203 @@
 #include "mpdem/calibrate/multipoint_law.h"
 #include "mpdem/engine/error.h"
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
+
 namespace mpdem::validate::dem::detail {
 namespace {
 
-template <bool kCoulomb>
-__attribute__((always_inline)) inline void PairLoop(const PairConstants& k, const PairGrains& g,
+constexpr int kStage = 64;  // pairs staged at a time
+
+// Both grains' data of kStage pairs, contiguous (one array per quantity; the motion fields
+// indexed as in the record, grain_record.h, of which kInvMass enters only as the sum).
+struct Staged {
+  alignas(64) double theta_a[kStage], theta_c[kStage], ra[kStage], rc[kStage];
+  alignas(64) double dx[kStage], dy[kStage], dz[kStage], inv_mass_sum[kStage];
+  alignas(64) double motion_a[kWz + 1][kStage], motion_c[kWz + 1][kStage];
+};
+
+// Where the pair loops read both grains' data: straight from the records by index (GCC
+// emulates the gathers with scalar loads), or from arrays staged by the AVX-512 transposes below.
+// Both give the same numbers (dx and the sum of 1/m are formed the same way in both).
+struct RecordSource {
+  const double *position, *motion, *theta;
+  const std::uint32_t *lower, *upper;  // of the chunk
+  // Indices, not record pointers: GCC vectorises indexed loads, not pointer ones.
+  double A(std::int64_t p, int field) const { return motion[8 * std::int64_t{lower[p]} + field]; }
+  double C(std::int64_t p, int field) const { return motion[8 * std::int64_t{upper[p]} + field]; }
+  double PosA(std::int64_t p, int field) const {
+    return position[4 * std::int64_t{lower[p]} + field];
+  }
+  double PosC(std::int64_t p, int field) const {
+    return position[4 * std::int64_t{upper[p]} + field];
+  }
+  double theta_a(std::int64_t p) const { return theta[lower[p]]; }
+  double theta_c(std::int64_t p) const { return theta[upper[p]]; }
+  double ra(std::int64_t p) const { return PosA(p, kRadius); }
+  double rc(std::int64_t p) const { return PosC(p, kRadius); }
+  double dx(std::int64_t p) const { return PosC(p, kX) - PosA(p, kX); }
+  double dy(std::int64_t p) const { return PosC(p, kY) - PosA(p, kY); }
+  double dz(std::int64_t p) const { return PosC(p, kZ) - PosA(p, kZ); }
+  double length(std::int64_t p) const { return PosA(p, kRadius) + PosC(p, kRadius); }
+  double inv_mass_sum(std::int64_t p) const { return A(p, kInvMass) + C(p, kInvMass); }
+};
+
+struct StagedSource {
+  const Staged& s;
+  double A(std::int64_t p, int field) const { return s.motion_a[field][p]; }
+  double C(std::int64_t p, int field) const { return s.motion_c[field][p]; }
+  double theta_a(std::int64_t p) const { return s.theta_a[p]; }
+  double theta_c(std::int64_t p) const { return s.theta_c[p]; }
+  double ra(std::int64_t p) const { return s.ra[p]; }
+  double rc(std::int64_t p) const { return s.rc[p]; }
+  double dx(std::int64_t p) const { return s.dx[p]; }
+  double dy(std::int64_t p) const { return s.dy[p]; }
+  double dz(std::int64_t p) const { return s.dz[p]; }
+  double inv_mass_sum(std::int64_t p) const { return s.inv_mass_sum[p]; }
+};
+
+#if defined(__x86_64__) && defined(__GNUC__)
+// GCC 12's AVX-512 intrinsics pass _mm512_undefined_pd() as the unused merge source, which its
+// -Wmaybe-uninitialized reports as uninitialised (a false positive, GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+// 8 position records (x, y, z, r) -> 4 vectors of 8 lanes.
+__attribute__((target("avx512f"), always_inline)) inline void Transpose8x4(
+    const double* base, const std::int64_t* idx, __m512d& f0, __m512d& f1, __m512d& f2,
+    __m512d& f3) {
+  __m512d q[4];  // records j and j + 4 in the two halves
+  for (int j = 0; j < 4; ++j)
+    q[j] = _mm512_insertf64x4(_mm512_zextpd256_pd512(_mm256_loadu_pd(base + 4 * idx[j])),
+                              _mm256_loadu_pd(base + 4 * idx[j + 4]), 1);
+  const __m512d q0 = q[0], q1 = q[1], q2 = q[2], q3 = q[3];
+  const __m512d t0 = _mm512_unpacklo_pd(q0, q1), t1 = _mm512_unpackhi_pd(q0, q1);
+  const __m512d t2 = _mm512_unpacklo_pd(q2, q3), t3 = _mm512_unpackhi_pd(q2, q3);
+  const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+  const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+  f0 = _mm512_permutex2var_pd(t0, lo, t2);
+  f2 = _mm512_permutex2var_pd(t0, hi, t2);
+  f1 = _mm512_permutex2var_pd(t1, lo, t3);
+  f3 = _mm512_permutex2var_pd(t1, hi, t3);
+}
+// 8 motion records (8 doubles each) -> 8 vectors of 8 lanes.
+__attribute__((target("avx512f"), always_inline)) inline void Transpose8x8(
+    const double* base, const std::int64_t* idx, __m512d f[8]) {
+  __m512d r[8];
+  for (int j = 0; j < 8; ++j) r[j] = _mm512_loadu_pd(base + 8 * idx[j]);
+  __m512d t[8];
+  for (int j = 0; j < 4; ++j) {
+    t[2 * j] = _mm512_unpacklo_pd(r[2 * j], r[2 * j + 1]);      // fields 0 2 4 6 of rows 2j, 2j+1
+    t[2 * j + 1] = _mm512_unpackhi_pd(r[2 * j], r[2 * j + 1]);  // fields 1 3 5 7
+  }
+  const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+  const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+  // s: rows 0-3 (from t0..t3) and rows 4-7 (t4..t7); fields (0,4) (2,6) (1,5) (3,7).
+  const __m512d s0 = _mm512_permutex2var_pd(t[0], lo, t[2]),
+                s1 = _mm512_permutex2var_pd(t[0], hi, t[2]);
+  const __m512d s2 = _mm512_permutex2var_pd(t[1], lo, t[3]),
+                s3 = _mm512_permutex2var_pd(t[1], hi, t[3]);
+  const __m512d s4 = _mm512_permutex2var_pd(t[4], lo, t[6]),
+                s5 = _mm512_permutex2var_pd(t[4], hi, t[6]);
+  const __m512d s6 = _mm512_permutex2var_pd(t[5], lo, t[7]),
+                s7 = _mm512_permutex2var_pd(t[5], hi, t[7]);
+  const __m512i lo4 = _mm512_set_epi64(11, 10, 9, 8, 3, 2, 1, 0);
+  const __m512i hi4 = _mm512_set_epi64(15, 14, 13, 12, 7, 6, 5, 4);
+  f[0] = _mm512_permutex2var_pd(s0, lo4, s4);
+  f[4] = _mm512_permutex2var_pd(s0, hi4, s4);
+  f[2] = _mm512_permutex2var_pd(s1, lo4, s5);
+  f[6] = _mm512_permutex2var_pd(s1, hi4, s5);
+  f[1] = _mm512_permutex2var_pd(s2, lo4, s6);
+  f[5] = _mm512_permutex2var_pd(s2, hi4, s6);
+  f[3] = _mm512_permutex2var_pd(s3, lo4, s7);
+  f[7] = _mm512_permutex2var_pd(s3, hi4, s7);
+}
+__attribute__((target("avx512f"))) void StageAvx512(const PairGrains& g,
                                                     const std::uint32_t* lower,
-                                                    const std::uint32_t* upper, std::uint32_t begin,
-                                                    std::uint32_t end, const PairSlots& s) {
+                                                    const std::uint32_t* upper, int count,
+                                                    Staged& st) {
+  int q = 0;
+  for (; q + 8 <= count; q += 8) {
+    std::int64_t a[8], c[8];
+    for (int j = 0; j < 8; ++j) a[j] = lower[q + j], c[j] = upper[q + j];
+    __m512d xa, ya, za, ra, xc, yc, zc, rc;
+    Transpose8x4(g.position, a, xa, ya, za, ra);
+    Transpose8x4(g.position, c, xc, yc, zc, rc);
+    _mm512_store_pd(st.ra + q, ra);
+    _mm512_store_pd(st.rc + q, rc);
+    _mm512_store_pd(st.dx + q, _mm512_sub_pd(xc, xa));
+    _mm512_store_pd(st.dy + q, _mm512_sub_pd(yc, ya));
+    _mm512_store_pd(st.dz + q, _mm512_sub_pd(zc, za));
+    __m512d ma[8], mc[8];
+    Transpose8x8(g.motion, a, ma);
+    Transpose8x8(g.motion, c, mc);
+    for (int f : {kVx, kVy, kVz, kWx, kWy, kWz}) {
+      _mm512_store_pd(st.motion_a[f] + q, ma[f]);
+      _mm512_store_pd(st.motion_c[f] + q, mc[f]);
+    }
+    _mm512_store_pd(st.inv_mass_sum + q, _mm512_add_pd(ma[kInvMass], mc[kInvMass]));
+    for (int j = 0; j < 8; ++j)
+      st.theta_a[q + j] = g.theta[a[j]], st.theta_c[q + j] = g.theta[c[j]];
+  }
+  const RecordSource r{g.position, g.motion, g.theta, lower, upper};
+  for (; q < count; ++q) {
+    st.theta_a[q] = r.theta_a(q), st.theta_c[q] = r.theta_c(q);
+    st.ra[q] = r.ra(q), st.rc[q] = r.rc(q);
+    st.dx[q] = r.dx(q), st.dy[q] = r.dy(q), st.dz[q] = r.dz(q);
+    st.inv_mass_sum[q] = r.inv_mass_sum(q);
+    for (int f : {kVx, kVy, kVz, kWx, kWy, kWz})
+      st.motion_a[f][q] = r.A(q, f), st.motion_c[f][q] = r.C(q, f);
+  }
+}
+// Pass 0's staging: the separation and the summed radii of each pair.
+__attribute__((target("avx512f"))) void StagePositionsAvx512(const double* position,
+                                                             const std::uint32_t* lower,
+                                                             const std::uint32_t* upper,
+                                                             int count, double* dx, double* dy,
+                                                             double* dz, double* length) {
+  int q = 0;
+  for (; q + 8 <= count; q += 8) {
+    std::int64_t a[8], c[8];
+    for (int j = 0; j < 8; ++j) a[j] = lower[q + j], c[j] = upper[q + j];
+    __m512d xa, ya, za, ra, xc, yc, zc, rc;
+    Transpose8x4(position, a, xa, ya, za, ra);
+    Transpose8x4(position, c, xc, yc, zc, rc);
+    _mm512_store_pd(dx + q, _mm512_sub_pd(xc, xa));
+    _mm512_store_pd(dy + q, _mm512_sub_pd(yc, ya));
+    _mm512_store_pd(dz + q, _mm512_sub_pd(zc, za));
+    _mm512_store_pd(length + q, _mm512_add_pd(ra, rc));
+  }
+  const RecordSource r{position, nullptr, nullptr, lower, upper};
+  for (; q < count; ++q) dx[q] = r.dx(q), dy[q] = r.dy(q), dz[q] = r.dz(q), length[q] = r.length(q);
+}
+#pragma GCC diagnostic pop
+#endif
+
+// The force loop over `count` pairs whose grain data `src` gives (pair p of the chunk) and whose
+// per-pair arrays start at pair `first`.
+template <bool kCoulomb, class Source>
+__attribute__((always_inline)) inline void PairChunk(const PairConstants& k, const Source& src,
+                                                     std::int64_t first, std::int64_t count,
+                                                     const PairSlots& s) {
   const double beta = k.beta, floor = k.eta_floor, n_exp = k.stiffness_exponent;
   const double s_unload = k.unloading_stiffness_ratio, dt = k.dt_s, mu = k.friction;
   const double two_zeta_n = 2.0 * k.normal_damping_ratio, two_zeta_t = 2.0 * k.drag_damping_ratio;
   const double tangential_ratio = k.tangential_ratio, hertz_scale = k.hertz_scale;
   const double youngs = k.youngs_modulus_Pa, poisson = k.poisson_ratio;
   // Local copies: loads through pointers inside conditional code would block vectorisation.
-  const double *position = g.position, *motion = g.motion, *theta = g.theta;
-  double* slot = s.slot;
-  float *torque_x = s.torque_x, *torque_y = s.torque_y, *torque_z = s.torque_z;
-  float *spring_x = s.spring_x, *spring_y = s.spring_y, *spring_z = s.spring_z;
-  const std::int64_t count = static_cast<std::int64_t>(end) - begin;
-  const std::uint32_t* upper_here = upper + begin;
-  double* out = slot + 4 * static_cast<std::int64_t>(begin);
-  float *tx_here = torque_x + begin, *ty_here = torque_y + begin, *tz_here = torque_z + begin;
-  float *sx_here = spring_x + begin, *sy_here = spring_y + begin, *sz_here = spring_z + begin;
+  double* out = s.slot + 4 * first;
+  float *tx_here = s.torque_x + first, *ty_here = s.torque_y + first, *tz_here = s.torque_z + first;
+  float *sx_here = s.spring_x + first, *sy_here = s.spring_y + first, *sz_here = s.spring_z + first;
 #pragma omp simd
   for (std::int64_t p = 0; p < count; ++p) {
-    // Indices, not record pointers: GCC vectorises indexed loads (gathers), not pointer ones.
-    const std::int64_t a = lower[p], c = upper_here[p];
     const double eps_eff = out[4 * p + 0], eps = out[4 * p + 3];
-    const double theta_a = theta[a], theta_c = theta[c];
+    const double theta_a = src.theta_a(p), theta_c = src.theta_c(p);
     // Neither grain sees this contact (eta <= 0 on both sides, no overlap): no force.
     const bool seen = !((eps_eff <= 0.0) & (eps_eff + beta * std::max(theta_a, theta_c) <= 0.0));
     // F_ji of pass 1 from both sides (the same eps_eff: strain and memory are symmetric).
     const double f_multi = 0.5 * (out[4 * p + 1] + out[4 * p + 2]);
-    const double ra = position[4 * a + kRadius], rc = position[4 * c + kRadius], length = ra + rc;
+    const double ra = src.ra(p), rc = src.rc(p), length = ra + rc;
     const law::Grain grain_a{ra, 0.0, youngs, poisson};
     const law::Grain grain_c{rc, 0.0, youngs, poisson};
     const double hertz_a = law::HertzForce(hertz_scale, grain_a, eps_eff);
@@ -52,7 +215,7 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
     // The mean of the two grains' Hertz terms (the same number for equal radii).
     const double f_hertz = rc != ra ? 0.5 * (hertz_a + hertz_c) : hertz_a;
     const double f_elastic = f_multi + f_hertz;
-    const double dx = position[4 * c + kX] - position[4 * a + kX], dy = position[4 * c + kY] - position[4 * a + kY], dz = position[4 * c + kZ] - position[4 * a + kZ];
+    const double dx = src.dx(p), dy = src.dy(p), dz = src.dz(p);
     const double dist = std::sqrt(dx * dx + dy * dy + dz * dz);
     const bool active = seen & (f_elastic > 0.0) & (dist > 0.0);
     const double inv_dist = 1.0 / dist;
@@ -62,13 +225,16 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
     const double k_n =
         NormalStiffness(f_multi, f_hertz, eta, eps_eff, eps, length, floor, n_exp, s_unload);
     // sqrt(m_eff k_n), m_eff = 1 / (1/m_a + 1/m_c): the damping scale.
-    const double root_mk = std::sqrt(k_n / (motion[8 * a + kInvMass] + motion[8 * c + kInvMass]));
+    const double root_mk = std::sqrt(k_n / src.inv_mass_sum(p));
     // Velocity of c relative to a at the contact point: v_c - w_c x (r_c n) - v_a - w_a x (r_a n).
-    const double wax = motion[8 * a + kWx], way = motion[8 * a + kWy], waz = motion[8 * a + kWz];
-    const double wcx = motion[8 * c + kWx], wcy = motion[8 * c + kWy], wcz = motion[8 * c + kWz];
-    const double vrx = (motion[8 * c + kVx] - rc * (wcy * nz - wcz * ny)) - (motion[8 * a + kVx] + ra * (way * nz - waz * ny));
-    const double vry = (motion[8 * c + kVy] - rc * (wcz * nx - wcx * nz)) - (motion[8 * a + kVy] + ra * (waz * nx - wax * nz));
-    const double vrz = (motion[8 * c + kVz] - rc * (wcx * ny - wcy * nx)) - (motion[8 * a + kVz] + ra * (wax * ny - way * nx));
+    const double wax = src.A(p, kWx), way = src.A(p, kWy), waz = src.A(p, kWz);
+    const double wcx = src.C(p, kWx), wcy = src.C(p, kWy), wcz = src.C(p, kWz);
+    const double vrx =
+        (src.C(p, kVx) - rc * (wcy * nz - wcz * ny)) - (src.A(p, kVx) + ra * (way * nz - waz * ny));
+    const double vry =
+        (src.C(p, kVy) - rc * (wcz * nx - wcx * nz)) - (src.A(p, kVy) + ra * (waz * nx - wax * nz));
+    const double vrz =
+        (src.C(p, kVz) - rc * (wcx * ny - wcy * nx)) - (src.A(p, kVz) + ra * (wax * ny - way * nx));
     const double v_n = vrx * nx + vry * ny + vrz * nz;
     const double f_normal = std::max(0.0, f_elastic - two_zeta_n * root_mk * v_n);
     const double vtx = vrx - v_n * nx, vty = vry - v_n * ny, vtz = vrz - v_n * nz;
@@ -101,24 +267,44 @@ __attribute__((always_inline)) inline void PairLoop(const PairConstants& k, cons
   }
 }
 
-__attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, double s_unload,
-                                                        const std::uint32_t* lower,
-                                                        const std::uint32_t* upper,
-                                                        std::uint32_t begin, std::uint32_t end,
-                                                        float* strain_max, double* slot) {
-  const double* position = g.position;
+// Pass 2 over pairs [begin, end): on AVX-512 a chunk of kStage pairs at a time, its grain data
+// transposed out of the records first (StageAvx512: one vector load per record instead of a
+// scalar load per field; the pair pass took 49 ns per grain with GCC's emulated gathers, 38 with
+// the transposes); elsewhere straight from the records.
+template <bool kCoulomb, bool kStaged>
+__attribute__((always_inline)) inline void PairLoop(const PairConstants& k, const PairGrains& g,
+                                                    const std::uint32_t* lower,
+                                                    const std::uint32_t* upper, std::uint32_t begin,
+                                                    std::uint32_t end, const PairSlots& s) {
   const std::int64_t count = static_cast<std::int64_t>(end) - begin;
-  const std::uint32_t* upper_here = upper + begin;
-  float* max_here = strain_max + begin;
-  double* out = slot + 4 * static_cast<std::int64_t>(begin);
+#if defined(__x86_64__) && defined(__GNUC__)
+  if constexpr (kStaged) {
+    Staged st;
+    for (std::int64_t p0 = 0; p0 < count; p0 += kStage) {
+      const int staged = static_cast<int>(std::min<std::int64_t>(kStage, count - p0));
+      StageAvx512(g, lower + p0, upper + begin + p0, staged, st);
+      PairChunk<kCoulomb>(k, StagedSource{st}, begin + p0, staged, s);
+    }
+    return;
+  }
+#endif
+  PairChunk<kCoulomb>(k, RecordSource{g.position, g.motion, g.theta, lower, upper + begin}, begin,
+                      count, s);
+}
+
+// Pass 0 over `count` pairs whose separation and summed radii `src` gives, per-pair arrays from
+// pair `first`; returns the largest strain.
+template <class Source>
+__attribute__((always_inline)) inline double StrainChunk(const Source& src, double s_unload,
+                                                         std::int64_t first, std::int64_t count,
+                                                         float* strain_max, double* slot) {
+  float* max_here = strain_max + first;
+  double* out = slot + 4 * first;
   const double permanent = 1.0 - 1.0 / s_unload;
   double largest = -std::numeric_limits<double>::infinity();
 #pragma omp simd reduction(max : largest)
   for (std::int64_t p = 0; p < count; ++p) {
-    // Indices, not record pointers: GCC vectorises indexed loads (gathers), not pointer ones.
-    const std::int64_t a = lower[p], c = upper_here[p];
-    const double dx = position[4 * c + kX] - position[4 * a + kX], dy = position[4 * c + kY] - position[4 * a + kY], dz = position[4 * c + kZ] - position[4 * a + kZ];
-    const double length = position[4 * a + kRadius] + position[4 * c + kRadius];
+    const double dx = src.dx(p), dy = src.dy(p), dz = src.dz(p), length = src.length(p);
     const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
     largest = std::max(largest, eps);
     const float updated = UpdatedStrainMax(eps, max_here[p]);
@@ -129,14 +315,52 @@ __attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, dou
   return largest;
 }
 
-#define MPDEM_PAIR_FORCES_BODY                                          \
-  if (constants.coulomb)                                                \
-    PairLoop<true>(constants, grains, lower, upper, begin, end, slots); \
-  else                                                                  \
-    PairLoop<false>(constants, grains, lower, upper, begin, end, slots);
+struct StagedPositions {
+  alignas(64) double dx[kStage], dy[kStage], dz[kStage], length[kStage];
+};
+struct StagedPositionSource {
+  const StagedPositions& s;
+  double dx(std::int64_t p) const { return s.dx[p]; }
+  double dy(std::int64_t p) const { return s.dy[p]; }
+  double dz(std::int64_t p) const { return s.dz[p]; }
+  double length(std::int64_t p) const { return s.length[p]; }
+};
 
-#define MPDEM_PAIR_STRAINS_BODY \
-  return StrainLoop(grains, unloading_stiffness_ratio, lower, upper, begin, end, strain_max, slot);
+// Pass 0 over pairs [begin, end), staged on AVX-512 as pass 2.
+template <bool kStaged>
+__attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, double s_unload,
+                                                        const std::uint32_t* lower,
+                                                        const std::uint32_t* upper,
+                                                        std::uint32_t begin, std::uint32_t end,
+                                                        float* strain_max, double* slot) {
+  const std::int64_t count = static_cast<std::int64_t>(end) - begin;
+#if defined(__x86_64__) && defined(__GNUC__)
+  if constexpr (kStaged) {
+    double largest = -std::numeric_limits<double>::infinity();
+    StagedPositions st;
+    for (std::int64_t p0 = 0; p0 < count; p0 += kStage) {
+      const int staged = static_cast<int>(std::min<std::int64_t>(kStage, count - p0));
+      StagePositionsAvx512(g.position, lower + p0, upper + begin + p0, staged, st.dx, st.dy,
+                           st.dz, st.length);
+      largest = std::max(largest, StrainChunk(StagedPositionSource{st}, s_unload, begin + p0,
+                                              staged, strain_max, slot));
+    }
+    return largest;
+  }
+#endif
+  return StrainChunk(RecordSource{g.position, g.motion, g.theta, lower, upper + begin}, s_unload,
+                     begin, count, strain_max, slot);
+}
+
+#define MPDEM_PAIR_FORCES_BODY(staged)                                          \
+  if (constants.coulomb)                                                \
+    PairLoop<true, staged>(constants, grains, lower, upper, begin, end, slots); \
+  else                                                                  \
+    PairLoop<false, staged>(constants, grains, lower, upper, begin, end, slots);
+
+#define MPDEM_PAIR_STRAINS_BODY(staged)                                                  \
+  return StrainLoop<staged>(grains, unloading_stiffness_ratio, lower, upper, begin, end, \
+                            strain_max, slot);
 
 using PairStrainsFn = double (*)(const PairGrains&, double, const std::uint32_t*,
                                  const std::uint32_t*, std::uint32_t, std::uint32_t, float*,
@@ -146,7 +370,7 @@ double PairStrainsBaseline(const PairGrains& grains, double unloading_stiffness_
                            const std::uint32_t* lower, const std::uint32_t* upper,
                            std::uint32_t begin, std::uint32_t end, float* strain_max,
                            double* slot) {
-  MPDEM_PAIR_STRAINS_BODY
+  MPDEM_PAIR_STRAINS_BODY(false)
 }
 
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -156,12 +380,12 @@ __attribute__((target("avx2"))) double PairStrainsAvx2(const PairGrains& grains,
                                                        const std::uint32_t* upper,
                                                        std::uint32_t begin, std::uint32_t end,
                                                        float* strain_max, double* slot) {
-  MPDEM_PAIR_STRAINS_BODY
+  MPDEM_PAIR_STRAINS_BODY(false)
 }
 __attribute__((target("avx512f"))) double PairStrainsAvx512(
     const PairGrains& grains, double unloading_stiffness_ratio, const std::uint32_t* lower,
     const std::uint32_t* upper, std::uint32_t begin, std::uint32_t end, float* strain_max,
-    double* slot){MPDEM_PAIR_STRAINS_BODY}
+    double* slot){MPDEM_PAIR_STRAINS_BODY(true)}
 #endif
 
 using PairForcesFn = void (*)(const PairConstants&, const PairGrains&, const std::uint32_t*,
@@ -170,7 +394,7 @@ using PairForcesFn = void (*)(const PairConstants&, const PairGrains&, const std
 void PairForcesBaseline(const PairConstants& constants, const PairGrains& grains,
                         const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
                         std::uint32_t end, const PairSlots& slots) {
-  MPDEM_PAIR_FORCES_BODY
+  MPDEM_PAIR_FORCES_BODY(false)
 }
 
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -179,12 +403,12 @@ __attribute__((target("avx2"))) void PairForcesAvx2(const PairConstants& constan
                                                     const std::uint32_t* lower,
                                                     const std::uint32_t* upper, std::uint32_t begin,
                                                     std::uint32_t end, const PairSlots& slots) {
-  MPDEM_PAIR_FORCES_BODY
+  MPDEM_PAIR_FORCES_BODY(false)
 }
 __attribute__((target("avx512f"))) void PairForcesAvx512(
     const PairConstants& constants, const PairGrains& grains, const std::uint32_t* lower,
     const std::uint32_t* upper, std::uint32_t begin, std::uint32_t end,
-    const PairSlots& slots){MPDEM_PAIR_FORCES_BODY}
+    const PairSlots& slots){MPDEM_PAIR_FORCES_BODY(true)}
 #endif
 
 // Clones by variant: 0 baseline, 1 AVX2, 2 AVX-512 (the baseline stands in off x86-64).

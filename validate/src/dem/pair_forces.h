@@ -5,6 +5,9 @@
 // the compiler vectorises it; it is compiled for AVX-512, AVX2 and baseline x86-64
 // (target_clones) without FMA contraction (-ffp-contract=off in CMake), so every clone gives
 // the same bits: IEEE +, *, /, sqrt are exact per lane and nothing is summed across lanes.
+// The AVX-512 clone reads both grains' records with vector loads and transposes them (64 pairs
+// at a time, into contiguous arrays) instead of GCC's scalar-load gathers; the numbers it
+// stages are formed as the other clones form them.
 #pragma once
 
 #include <cstdint>

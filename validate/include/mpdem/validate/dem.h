@@ -2,9 +2,9 @@
 //
 // Grains are spheres, with records of the fields the pair passes read (position and motion,
 // validate/src/dem/grain_record.h), the other per-grain data in arrays. Neighbours come from
-// linked cells with a Verlet skin (rebuilt when a grain has moved more than half the skin) in a half list: each
-// pair (i < j) is stored once, with its contact history (largest strain, tangential spring),
-// and every grain also lists the pairs where it is the upper index. A step is four passes,
+// linked cells with a Verlet skin (rebuilt when a grain has moved more than half the skin) in a
+// half list: each pair (i < j) is stored once, with its contact history (largest strain, tangential
+// spring), and every grain also lists the pairs where it is the upper index. A step is four passes,
 // each writing only what it owns, so results are bitwise identical for any thread count:
 //   pass 0 (per pair, SIMD): contact strain, memory of the largest strain, eps_eff;
 //   pass 1 (per grain, 16 at once): their contact strains (partners ascending, then walls),
