@@ -399,16 +399,23 @@ void System::Pass1(int threads) {
         std::fill(strain.begin(), strain.begin() + static_cast<std::ptrdiff_t>(entries), kUnused);
         bool skipped_any = false;
         std::array<bool, kLanes> skipped{};
+        // Local pointers: the stores below would otherwise make GCC reload the members.
+        const double* slots = slots_.data();
+        const std::uint32_t *upper_offsets = upper_offsets_.data(),
+                            *upper_pair = upper_pair_.data(), *pair_offsets = pair_offsets_.data();
+        double* strain_rows = strain.data();
+        std::uint32_t* dest_rows = dest.data();
         for (int q = 0; q < used; ++q) {
           const int i = i_begin + q;
           std::size_t e = static_cast<std::size_t>(q);
-          for (std::uint32_t u = upper_offsets_[i]; u < upper_offsets_[i + 1]; ++u, e += kLanes) {
-            strain[e] = slots_[4 * upper_pair_[u] + 0];
-            dest[e] = 4 * upper_pair_[u] + 2;
+          for (std::uint32_t u = upper_offsets[i]; u < upper_offsets[i + 1]; ++u, e += kLanes) {
+            const std::uint32_t k = upper_pair[u];
+            strain_rows[e] = slots[4 * k + 0];
+            dest_rows[e] = 4 * k + 2;
           }
-          for (std::uint32_t k = pair_offsets_[i]; k < pair_offsets_[i + 1]; ++k, e += kLanes) {
-            strain[e] = slots_[4 * k + 0];
-            dest[e] = 4 * k + 1;
+          for (std::uint32_t k = pair_offsets[i]; k < pair_offsets[i + 1]; ++k, e += kLanes) {
+            strain_rows[e] = slots[4 * k + 0];
+            dest_rows[e] = 4 * k + 1;
           }
           const double xi = Position(i)[kX], yi = Position(i)[kY], zi = Position(i)[kZ],
                        ri = Position(i)[kRadius];
@@ -456,11 +463,14 @@ void System::Pass1(int threads) {
         return true;
       };
       if (!evaluate(true)) evaluate(false);
+      double* slots = slots_.data();
+      const std::uint32_t* dest_rows = dest.data();
+      const double* force_rows = force.data();
       for (int q = 0; q < used; ++q) {
         const int i = i_begin + q;
         for (int j = 0; j < contacts[q]; ++j) {
           const std::size_t e = static_cast<std::size_t>(j) * kLanes + q;
-          slots_[dest[e]] = force[e];
+          slots[dest_rows[e]] = force_rows[e];
         }
         theta_[i] = theta[q];
         tau_[i] = tau[q];
