@@ -23,3 +23,11 @@ inline SimdLevel CpuSimdLevel() {
 }
 
 }  // namespace mpdem::validate::dem::detail
+
+// The table of a kernel's clones by variant (0 baseline, 1 AVX2, 2 AVX-512): the functions
+// NAMEBaseline, NAMEAvx2 and NAMEAvx512; off x86-64 only NAMEBaseline exists and stands in.
+#if defined(__x86_64__) && defined(__GNUC__)
+#define MPDEM_SIMD_CLONES(name) {name##Baseline, name##Avx2, name##Avx512}
+#else
+#define MPDEM_SIMD_CLONES(name) {name##Baseline, name##Baseline, name##Baseline}
+#endif

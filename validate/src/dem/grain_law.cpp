@@ -86,10 +86,8 @@ __attribute__((target("avx512f"))) void LawAvx512(const LawLanesInput& in,
                                                   const LawLanesOutput& out) {
   LawBody(in, out);
 }
-const LawFn kClones[3] = {LawBaseline, LawAvx2, LawAvx512};
-#else
-const LawFn kClones[3] = {LawBaseline, LawBaseline, LawBaseline};
 #endif
+const LawFn kClones[3] = MPDEM_SIMD_CLONES(Law);
 const LawFn kBest = kClones[static_cast<int>(CpuSimdLevel())];
 
 }  // namespace

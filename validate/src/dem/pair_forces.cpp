@@ -21,7 +21,8 @@ namespace {
 constexpr int kStage = 64;  // pairs staged at a time
 
 // Both grains' data of kStage pairs, contiguous (one array per quantity; the motion fields
-// indexed as in the record, grain_record.h, of which kInvMass enters only as the sum).
+// indexed as in the record, grain_record.h, of which kInvMass enters only as the sum). Pass 0
+// fills and reads the position part (radii and separation) only.
 struct Staged {
   alignas(64) double theta_a[kStage], theta_c[kStage], ra[kStage], rc[kStage];
   alignas(64) double dx[kStage], dy[kStage], dz[kStage], inv_mass_sum[kStage];
@@ -65,6 +66,7 @@ struct StagedSource {
   double dx(std::int64_t p) const { return s.dx[p]; }
   double dy(std::int64_t p) const { return s.dy[p]; }
   double dz(std::int64_t p) const { return s.dz[p]; }
+  double length(std::int64_t p) const { return s.ra[p] + s.rc[p]; }
   double inv_mass_sum(std::int64_t p) const { return s.inv_mass_sum[p]; }
 };
 
@@ -123,6 +125,38 @@ __attribute__((target("avx512f"), always_inline)) inline void Transpose8x8(
   f[3] = _mm512_permutex2var_pd(s3, lo4, s7);
   f[7] = _mm512_permutex2var_pd(s3, hi4, s7);
 }
+// Radii and separation of the 8 pairs (a[j], c[j]) into entries q..q+7 (both passes stage them).
+__attribute__((target("avx512f"), always_inline)) inline void StagePositions8(
+    const double* position, const std::int64_t* a, const std::int64_t* c, int q, Staged& st) {
+  __m512d xa, ya, za, ra, xc, yc, zc, rc;
+  Transpose8x4(position, a, xa, ya, za, ra);
+  Transpose8x4(position, c, xc, yc, zc, rc);
+  _mm512_store_pd(st.ra + q, ra);
+  _mm512_store_pd(st.rc + q, rc);
+  _mm512_store_pd(st.dx + q, _mm512_sub_pd(xc, xa));
+  _mm512_store_pd(st.dy + q, _mm512_sub_pd(yc, ya));
+  _mm512_store_pd(st.dz + q, _mm512_sub_pd(zc, za));
+}
+// The same for one pair (the chunk's tail), from the records.
+inline void StagePositions1(const RecordSource& r, int q, Staged& st) {
+  st.ra[q] = r.ra(q), st.rc[q] = r.rc(q);
+  st.dx[q] = r.dx(q), st.dy[q] = r.dy(q), st.dz[q] = r.dz(q);
+}
+// Pass 0's staging: the position part only.
+__attribute__((target("avx512f"))) void StagePositionsAvx512(const double* position,
+                                                             const std::uint32_t* lower,
+                                                             const std::uint32_t* upper,
+                                                             int count, Staged& st) {
+  int q = 0;
+  for (; q + 8 <= count; q += 8) {
+    std::int64_t a[8], c[8];
+    for (int j = 0; j < 8; ++j) a[j] = lower[q + j], c[j] = upper[q + j];
+    StagePositions8(position, a, c, q, st);
+  }
+  const RecordSource r{position, nullptr, nullptr, lower, upper};
+  for (; q < count; ++q) StagePositions1(r, q, st);
+}
+// Pass 2's staging: positions, motion records and theta.
 __attribute__((target("avx512f"))) void StageAvx512(const PairGrains& g,
                                                     const std::uint32_t* lower,
                                                     const std::uint32_t* upper, int count,
@@ -131,14 +165,7 @@ __attribute__((target("avx512f"))) void StageAvx512(const PairGrains& g,
   for (; q + 8 <= count; q += 8) {
     std::int64_t a[8], c[8];
     for (int j = 0; j < 8; ++j) a[j] = lower[q + j], c[j] = upper[q + j];
-    __m512d xa, ya, za, ra, xc, yc, zc, rc;
-    Transpose8x4(g.position, a, xa, ya, za, ra);
-    Transpose8x4(g.position, c, xc, yc, zc, rc);
-    _mm512_store_pd(st.ra + q, ra);
-    _mm512_store_pd(st.rc + q, rc);
-    _mm512_store_pd(st.dx + q, _mm512_sub_pd(xc, xa));
-    _mm512_store_pd(st.dy + q, _mm512_sub_pd(yc, ya));
-    _mm512_store_pd(st.dz + q, _mm512_sub_pd(zc, za));
+    StagePositions8(g.position, a, c, q, st);
     __m512d ma[8], mc[8];
     Transpose8x8(g.motion, a, ma);
     Transpose8x8(g.motion, c, mc);
@@ -152,34 +179,12 @@ __attribute__((target("avx512f"))) void StageAvx512(const PairGrains& g,
   }
   const RecordSource r{g.position, g.motion, g.theta, lower, upper};
   for (; q < count; ++q) {
+    StagePositions1(r, q, st);
     st.theta_a[q] = r.theta_a(q), st.theta_c[q] = r.theta_c(q);
-    st.ra[q] = r.ra(q), st.rc[q] = r.rc(q);
-    st.dx[q] = r.dx(q), st.dy[q] = r.dy(q), st.dz[q] = r.dz(q);
     st.inv_mass_sum[q] = r.inv_mass_sum(q);
     for (int f : {kVx, kVy, kVz, kWx, kWy, kWz})
       st.motion_a[f][q] = r.A(q, f), st.motion_c[f][q] = r.C(q, f);
   }
-}
-// Pass 0's staging: the separation and the summed radii of each pair.
-__attribute__((target("avx512f"))) void StagePositionsAvx512(const double* position,
-                                                             const std::uint32_t* lower,
-                                                             const std::uint32_t* upper,
-                                                             int count, double* dx, double* dy,
-                                                             double* dz, double* length) {
-  int q = 0;
-  for (; q + 8 <= count; q += 8) {
-    std::int64_t a[8], c[8];
-    for (int j = 0; j < 8; ++j) a[j] = lower[q + j], c[j] = upper[q + j];
-    __m512d xa, ya, za, ra, xc, yc, zc, rc;
-    Transpose8x4(position, a, xa, ya, za, ra);
-    Transpose8x4(position, c, xc, yc, zc, rc);
-    _mm512_store_pd(dx + q, _mm512_sub_pd(xc, xa));
-    _mm512_store_pd(dy + q, _mm512_sub_pd(yc, ya));
-    _mm512_store_pd(dz + q, _mm512_sub_pd(zc, za));
-    _mm512_store_pd(length + q, _mm512_add_pd(ra, rc));
-  }
-  const RecordSource r{position, nullptr, nullptr, lower, upper};
-  for (; q < count; ++q) dx[q] = r.dx(q), dy[q] = r.dy(q), dz[q] = r.dz(q), length[q] = r.length(q);
 }
 #pragma GCC diagnostic pop
 #endif
@@ -315,17 +320,6 @@ __attribute__((always_inline)) inline double StrainChunk(const Source& src, doub
   return largest;
 }
 
-struct StagedPositions {
-  alignas(64) double dx[kStage], dy[kStage], dz[kStage], length[kStage];
-};
-struct StagedPositionSource {
-  const StagedPositions& s;
-  double dx(std::int64_t p) const { return s.dx[p]; }
-  double dy(std::int64_t p) const { return s.dy[p]; }
-  double dz(std::int64_t p) const { return s.dz[p]; }
-  double length(std::int64_t p) const { return s.length[p]; }
-};
-
 // Pass 0 over pairs [begin, end), staged on AVX-512 as pass 2.
 template <bool kStaged>
 __attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, double s_unload,
@@ -337,13 +331,12 @@ __attribute__((always_inline)) inline double StrainLoop(const PairGrains& g, dou
 #if defined(__x86_64__) && defined(__GNUC__)
   if constexpr (kStaged) {
     double largest = -std::numeric_limits<double>::infinity();
-    StagedPositions st;
+    Staged st;  // only the position part is filled and read
     for (std::int64_t p0 = 0; p0 < count; p0 += kStage) {
       const int staged = static_cast<int>(std::min<std::int64_t>(kStage, count - p0));
-      StagePositionsAvx512(g.position, lower + p0, upper + begin + p0, staged, st.dx, st.dy,
-                           st.dz, st.length);
-      largest = std::max(largest, StrainChunk(StagedPositionSource{st}, s_unload, begin + p0,
-                                              staged, strain_max, slot));
+      StagePositionsAvx512(g.position, lower + p0, upper + begin + p0, staged, st);
+      largest = std::max(largest, StrainChunk(StagedSource{st}, s_unload, begin + p0, staged,
+                                              strain_max, slot));
     }
     return largest;
   }
@@ -411,14 +404,8 @@ __attribute__((target("avx512f"))) void PairForcesAvx512(
     const PairSlots& slots){MPDEM_PAIR_FORCES_BODY(true)}
 #endif
 
-// Clones by variant: 0 baseline, 1 AVX2, 2 AVX-512 (the baseline stands in off x86-64).
-#if defined(__x86_64__) && defined(__GNUC__)
-#define MPDEM_PAIR_CLONES(name) {name##Baseline, name##Avx2, name##Avx512}
-#else
-#define MPDEM_PAIR_CLONES(name) {name##Baseline, name##Baseline, name##Baseline}
-#endif
-const PairStrainsFn kStrainsClones[3] = MPDEM_PAIR_CLONES(PairStrains);
-const PairForcesFn kForcesClones[3] = MPDEM_PAIR_CLONES(PairForces);
+const PairStrainsFn kStrainsClones[3] = MPDEM_SIMD_CLONES(PairStrains);
+const PairForcesFn kForcesClones[3] = MPDEM_SIMD_CLONES(PairForces);
 
 const int kBestVariant = static_cast<int>(CpuSimdLevel());
 const PairStrainsFn kPairStrains = kStrainsClones[kBestVariant];

@@ -149,10 +149,8 @@ __attribute__((target("avx512f"))) void WallAvx512(const WallConstants& k, const
                                                    WallContacts& c) {
   WallBody(k, g, c);
 }
-const WallFn kClones[3] = {WallBaseline, WallAvx2, WallAvx512};
-#else
-const WallFn kClones[3] = {WallBaseline, WallBaseline, WallBaseline};
 #endif
+const WallFn kClones[3] = MPDEM_SIMD_CLONES(Wall);
 const WallFn kBest = kClones[static_cast<int>(CpuSimdLevel())];
 
 }  // namespace
