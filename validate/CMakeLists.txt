@@ -8,18 +8,11 @@ target_include_directories(mpdem_validate PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 target_link_libraries(mpdem_validate
   PUBLIC mpdem::calibrate mpdem::engine Eigen3::Eigen OpenMP::OpenMP_CXX
   PRIVATE CLI11::CLI11 mpdem_warnings)
-# glibc's libmvec gives the SIMD pow of the DEM kernel (validate/src/dem/vector_pow.cpp);
-# without it the kernel uses std::pow.
-find_library(MPDEM_LIBMVEC mvec)
-if(MPDEM_LIBMVEC)
-  target_link_libraries(mpdem_validate PRIVATE ${MPDEM_LIBMVEC})
-  set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/vector_pow.cpp APPEND PROPERTY
-               COMPILE_DEFINITIONS MPDEM_HAVE_LIBMVEC)
-endif()
 # The pair kernel is vectorised (AVX-512 / AVX2 / baseline clones) and must give the same bits
 # in every clone: no FMA contraction; no errno or trap semantics on sqrt/div, which only block
 # vectorisation (the IEEE results do not change).
 set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/pair_forces.cpp
                     ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/grain_law.cpp
-                    ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/wall_forces.cpp APPEND PROPERTY
+                    ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/wall_forces.cpp
+                    ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/vector_pow.cpp APPEND PROPERTY
              COMPILE_OPTIONS -ffp-contract=off -fno-math-errno -fno-trapping-math)

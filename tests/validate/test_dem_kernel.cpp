@@ -7,6 +7,7 @@
 #include <limits>
 #include <array>
 
+#include "dem/cpu_simd.h"
 #include "dem/grain_law.h"
 #include "dem/pair_forces.h"
 #include "dem/wall_forces.h"
@@ -93,7 +94,7 @@ void CheckTwoGrains(law::Variant variant) {
   const law::Grain g = GrainOf(o, kR);
   const double strains_a[2] = {eps_ab, eps_wall};
   const double strains_b[1] = {eps_ab};
-  // With the kernel's pow backend (VectorPow: libmvec SIMD pow, tested against std::pow below).
+  // With the kernel's pow backend (VectorPow: our SIMD pow, tested against std::pow below).
   double eta_p_a[2], eta_p_b[1];
   const auto state_a =
       law::ComputeGrainState(law.parameters, g, strains_a, 2, eta_p_a, VectorPow{});
@@ -155,7 +156,7 @@ TEST(DemKernel, VectorPowIsStdPowToOneUlp) {
   for (double& v : x)
     v = rng.Uniform(0.0, 1.0) < 0.2 ? 0.0 : std::pow(10.0, rng.Uniform(-9.0, 0.0));
   std::int64_t worst_ulp = 0;
-  for (double p : {0.05, 0.17, 0.5, 1.0, 1.33, 2.9}) {
+  for (double p : {0.0, 0.05, 0.17, 0.5, 1.0, 1.33, 1.6171945232865121, 2.9}) {
     for (int n : {1, 3, 7, 8, 9, 13, 64, 65, 1000}) {
       std::vector<double> y(x.begin(), x.begin() + n);
       VectorPow{}(y.data(), n, p);
@@ -177,6 +178,68 @@ TEST(DemKernel, VectorPowIsStdPowToOneUlp) {
     }
   }
   EXPECT_LE(worst_ulp, 1) << "backend " << VectorPowBackend();
+}
+
+// Inputs for the pow tests over the whole double range: log-uniform x in [1e-308, 1e308]
+// (subnormals, 1 and exact powers of two included), exponents in (0, 12), negative x and zero.
+std::vector<double> PowInputs(Random& rng, int n) {
+  std::vector<double> x(static_cast<std::size_t>(n));
+  for (double& v : x) v = std::exp(rng.Uniform(-709.0, 709.0));
+  const double specials[] = {1.0, 2.0, 0.5, 0.75, 1.5, 0.7499999999999999, 1.4999999999999998,
+                             std::numeric_limits<double>::min(),
+                             std::numeric_limits<double>::denorm_min(), 3e-320, 0.0, -1.0,
+                             1.0000000000000002, 0.9999999999999999};
+  for (std::size_t k = 0; k < std::size(specials); ++k) x[k] = specials[k];
+  return x;
+}
+
+// Our pow over the whole range: within 1 ulp of std::pow wherever the result is a normal
+// number (lanes near the range's ends take std::pow itself), x <= 0 left as it is.
+TEST(DemKernel, VectorPowIsStdPowToOneUlpOverTheDoubleRange) {
+  Random rng(5);
+  std::int64_t worst_ulp = 0, differing = 0, compared = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const double p = trial == 0 ? 1.0 : rng.Uniform(0.0, 12.0);
+    std::vector<double> x = PowInputs(rng, 4096);
+    std::vector<double> y = x;
+    VectorPow{}(y.data(), static_cast<int>(y.size()), p);
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      if (!(x[k] > 0.0)) {
+        EXPECT_EQ(BitsOf(y[k]), BitsOf(x[k])) << x[k];
+        continue;
+      }
+      const double ref = std::pow(x[k], p);
+      const auto a = static_cast<std::int64_t>(BitsOf(y[k]));
+      const auto b = static_cast<std::int64_t>(BitsOf(ref));
+      const std::int64_t d = a > b ? a - b : b - a;
+      EXPECT_LE(d, 1) << "x " << x[k] << " p " << p << " got " << y[k] << " std::pow " << ref;
+      worst_ulp = std::max(worst_ulp, d);
+      differing += d != 0;
+      ++compared;
+    }
+  }
+  EXPECT_LE(worst_ulp, 1) << "backend " << VectorPowBackend();
+  // Nearly always the correctly rounded result (glibc's pow is < 0.52 ulp; ours < 0.6).
+  EXPECT_LT(static_cast<double>(differing), 0.02 * static_cast<double>(compared));
+}
+
+// Every pow variant this CPU runs gives the same bits (so DEM results do not depend on the CPU).
+TEST(DemKernel, VectorPowVariantsGiveTheSameBits) {
+  const int variants = static_cast<int>(detail::CpuSimdLevel()) + 1;
+  Random rng(11);
+  for (int trial = 0; trial < 20; ++trial) {
+    const double p = rng.Uniform(0.0, 12.0);
+    const std::vector<double> x = PowInputs(rng, 2053);  // a tail past the vectors of 8
+    std::vector<double> reference = x;
+    VectorPowVariant(0, reference.data(), static_cast<int>(reference.size()), p);
+    for (int v = 1; v < variants; ++v) {
+      std::vector<double> y = x;
+      VectorPowVariant(v, y.data(), static_cast<int>(y.size()), p);
+      for (std::size_t k = 0; k < x.size(); ++k)
+        ASSERT_EQ(BitsOf(y[k]), BitsOf(reference[k]))
+            << "variant " << v << " x " << x[k] << " p " << p;
+    }
+  }
 }
 
 // The vectorised pair passes give the same bits in every compiled variant (baseline x86-64,

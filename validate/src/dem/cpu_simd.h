@@ -1,5 +1,5 @@
 // The widest SIMD level this CPU runs, for the DEM kernel's per-ISA code (the clones of
-// pair_forces.cpp, grain_law.cpp and wall_forces.cpp, vector_pow.cpp's libmvec calls). Checked
+// pair_forces.cpp, grain_law.cpp and wall_forces.cpp, vector_pow.cpp's pow). Checked
 // once per process, never from the thread count, so every thread and every run on this machine
 // uses the same code.
 #pragma once

@@ -83,7 +83,9 @@ class DieCompactionStage final : public engine::StageKind {
   std::string name() const override { return "validate.die_compaction"; }
   // 2: one-pass pair list, SIMD pow (results differ from version 1 in the last bits).
   // 3: torques from the pair's n x F kept in float (results differ from 2 in the last bits).
-  int version() const override { return 3; }
+  // 4: our own SIMD pow instead of libmvec's (the same bits on every CPU; results differ from 3
+  //    in the last bits).
+  int version() const override { return 4; }
   std::string doc() const override {
     return "DEM die compaction with the multipoint law: random loose packing in a cylindrical die, "
            "ram loading to max_axial_stress_Pa and unloading; time series of stresses and density, "

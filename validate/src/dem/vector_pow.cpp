@@ -1,91 +1,257 @@
-// VectorPow: libmvec SIMD pow over the array in place, non-positive lanes masked out.
+// VectorPow: x^p = exp(p log x) over an array in place, non-positive entries left as they are.
+//
+// One algorithm, written twice with the same IEEE operations in the same order: PowLane (scalar,
+// std::fma; the baseline and AVX2 clones) and Pow8Avx512 (8 lanes). So every CPU gives the same
+// bits (tested), and the DEM's results do not depend on the machine's libm.
+//
+//   log x:  x = 2^e m, m in [0.75, 1.5) (AVX-512 getmant/getexp); 16 subintervals of m, indexed
+//           by the exponent's last bit and the fraction's top 4 bits, each with invc ~ 1/c at its
+//           centre and -log(invc) as a double-double (tables from long double logl at start-up).
+//           r = m invc - 1 is exact as (m invc rounded - 1) + fma error, |r| < 2^-5;
+//           log x = e ln2 + log c + log1p(r), log1p(r) - r by its Taylor series to r^11
+//           (truncation < 2^-63). The large terms are summed with exact error terms (TwoSum).
+//   p log x as z_hi + z_lo (fma for the product's error).
+//   exp z:  k = round(16 z / ln2), rr = z - k ln2/16 (ln2/16 as 32-bit head + tail, k ln2_hi
+//           exact), |rr| < 0.022; exp(rr) - 1 by its Taylor series to rr^8 (< 2^-59);
+//           2^(k/16) = 2^(k >> 4) 2^((k & 15)/16), the latter from a double-double table.
+// Error before the final rounding < 0.1 ulp, so the result is within 1 ulp of std::pow (glibc's,
+// < 0.52 ulp): tested over 10^7 inputs (about 0.7% differ from std::pow, by 1 ulp; libmvec's SIMD
+// pow, which this replaced at 2.7 ns per value against 1.3 here, differed in a quarter of them).
+// Lanes where |z| >= 700 (results near or beyond the double range), or z is NaN, take std::pow.
 #include "mpdem/validate/vector_pow.h"
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 #include "cpu_simd.h"
+#include "mpdem/engine/error.h"
 
-#if defined(MPDEM_HAVE_LIBMVEC) && defined(__x86_64__)
+#if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
-#define MPDEM_VECTOR_POW 1
-extern "C" {
-// glibc libmvec, x86_64 vector ABI ('d': AVX2, 4 lanes; 'e': AVX-512, 8 lanes).
-__m256d _ZGVdN4vv_pow(__m256d, __m256d);
-__m512d _ZGVeN8vv_pow(__m512d, __m512d);
-}
 #endif
 
 namespace mpdem::validate::dem {
 namespace {
 
-enum class Backend { kScalar, kAvx2, kAvx512 };
+constexpr int kTable = 16;
+// ln 2 = kLn2Hi + kLn2Lo; kLn2Hi has 32 significant bits, so e kLn2Hi and k (kLn2Hi / 16) are
+// exact for |e|, |k| < 2^20 (fdlibm's split).
+constexpr double kLn2Hi = 6.93147180369123816490e-01;
+constexpr double kLn2Lo = 1.90821492927058770002e-10;
+constexpr double kSixteenOverLn2 = 16.0 / 0.693147180559945309417232121458176568;
+constexpr double kExpLimit = 700.0;  // |z| beyond this: std::pow (the result may leave the normals)
 
-Backend Detect() {
-#ifdef MPDEM_VECTOR_POW
-  switch (detail::CpuSimdLevel()) {
-    case detail::SimdLevel::kAvx512: return Backend::kAvx512;
-    case detail::SimdLevel::kAvx2: return Backend::kAvx2;
-    case detail::SimdLevel::kBaseline: break;
+// Taylor coefficients: log1p(r) - r = r^2 (c2 + c3 r + ... + c11 r^9), c_n = (-1)^(n+1) / n;
+// exp(rr) - 1 = rr + rr^2 (1/2! + rr/3! + ... + rr^6/8!).
+constexpr double kLog[10] = {1.0 / 11, -1.0 / 10, 1.0 / 9, -1.0 / 8, 1.0 / 7,
+                             -1.0 / 6, 1.0 / 5,   -1.0 / 4, 1.0 / 3, -1.0 / 2};
+constexpr double kExp[7] = {1.0 / 40320, 1.0 / 5040, 1.0 / 720, 1.0 / 120,
+                            1.0 / 24,    1.0 / 6,    1.0 / 2};
+
+struct Tables {
+  alignas(64) double invc[kTable], logc_hi[kTable], logc_lo[kTable];
+  alignas(64) double exp2_hi[kTable], exp2_lo[kTable];
+  Tables() {
+    for (int i = 0; i < kTable; ++i) {
+      // Index i = low 4 bits of bits(m) >> 48: i < 8 is m in [1 + i/16, 1 + (i+1)/16), i >= 8 is
+      // m in [0.5 + i/32, 0.5 + (i+1)/32) (exponent -1, fraction top bit 1).
+      const long double lower = i < 8 ? 1.0L + i / 16.0L : 0.5L + i / 32.0L;
+      const long double width = i < 8 ? 1.0L / 16 : 1.0L / 32;
+      invc[i] = static_cast<double>(1.0L / (lower + width / 2));
+      const long double logc = -logl(static_cast<long double>(invc[i]));
+      logc_hi[i] = static_cast<double>(logc);
+      logc_lo[i] = static_cast<double>(logc - logc_hi[i]);
+      const long double t = exp2l(i / 16.0L);
+      exp2_hi[i] = static_cast<double>(t);
+      exp2_lo[i] = static_cast<double>(t - exp2_hi[i]);
+    }
   }
-#endif
-  return Backend::kScalar;
+};
+const Tables kTables;
+
+inline std::uint64_t Bits(double v) {
+  std::uint64_t b;
+  std::memcpy(&b, &v, sizeof b);
+  return b;
+}
+inline double FromBits(std::uint64_t b) {
+  double v;
+  std::memcpy(&v, &b, sizeof v);
+  return v;
 }
 
-const Backend kBackend = Detect();
+// One lane, x > 0 finite: x^y, or NaN where std::pow must be taken (|z| >= 700 or NaN).
+// The operations and their order are Pow8Avx512's, lane by lane.
+__attribute__((always_inline)) inline double PowLane(double x, double y) {
+  const Tables& T = kTables;
+  // getexp / getmant(x, [0.75, 1.5)): subnormals scaled to normals first (exact).
+  const bool subnormal = x < 0x1p-1022;
+  const std::uint64_t bits = Bits(subnormal ? x * 0x1p54 : x);
+  const bool upper = (bits >> 51) & 1u;  // fraction >= 0.5: m = 1.f / 2
+  const std::uint64_t m_bits = (bits & ((std::uint64_t{1} << 52) - 1)) |
+                               (std::uint64_t{upper ? 0x3FEu : 0x3FFu} << 52);
+  const double m = FromBits(m_bits);
+  double e = static_cast<double>(static_cast<int>((bits >> 52) & 0x7FFu) - 1023 -
+                                 (subnormal ? 54 : 0));
+  if (m < 1.0) e = e + 1.0;
+  const int i = static_cast<int>((m_bits >> 48) & 15u);
+  const double invc = T.invc[i], lch = T.logc_hi[i], lcl = T.logc_lo[i];
+  const double pr = m * invc;
+  const double r_lo = std::fma(m, invc, -pr);
+  const double r = pr - 1.0;
+  const double a = e * kLn2Hi;
+  const double s = a + lch;
+  const double err1 = lch - (s - a);  // Fast2Sum: |a| >= |lch| unless a = 0
+  const double t2 = s + r;
+  const double bb = t2 - s;
+  const double err2 = (s - (t2 - bb)) + (r - bb);  // TwoSum
+  const double r2 = r * r;
+  double q = kLog[0];
+  for (int n = 1; n < 10; ++n) q = std::fma(q, r, kLog[n]);
+  double tail = r2 * q;
+  double corr = std::fma(-r_lo, r, r_lo);  // r_lo / (1 + r) to O(r_lo r^2)
+  corr = corr + std::fma(e, kLn2Lo, lcl);
+  corr = corr + (err1 + err2);
+  tail = tail + corr;
+  const double z_hi = y * t2;
+  const double z_lo = std::fma(y, tail, std::fma(y, t2, -z_hi));
+  const double kf = std::nearbyint(z_hi * kSixteenOverLn2);
+  const double rr_hi = std::fma(-kf, kLn2Hi / 16, z_hi);
+  const double rr = std::fma(-kf, kLn2Lo / 16, rr_hi) + z_lo;
+  double p = kExp[0];
+  for (int n = 1; n < 7; ++n) p = std::fma(p, rr, kExp[n]);
+  const double em1 = std::fma(rr * rr, p, rr);
+  if (!(std::fabs(z_hi) < kExpLimit)) return std::nan("");
+  const auto k = static_cast<std::int64_t>(kf);
+  const double th = T.exp2_hi[k & 15], tl = T.exp2_lo[k & 15];
+  const double v = th + std::fma(th, em1, tl);
+  return std::ldexp(v, static_cast<int>(k >> 4));  // exact: the result is a normal number
+}
 
-#ifdef MPDEM_VECTOR_POW
-// In place, a vector at a time: lanes with x <= 0 (and the lanes past n) go into pow as 1 and
-// keep their x, so every positive entry gets exactly the lane-wise libmvec result (no packing).
-__attribute__((target("avx512f"))) void Pow8(double* x, int n, double p) {
-  const __m512d pv = _mm512_set1_pd(p), one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd();
+__attribute__((always_inline)) inline void PowScalarBody(double* x, int n, double p) {
+  for (int k = 0; k < n; ++k) {
+    if (!(x[k] > 0.0)) continue;
+    const double v = PowLane(x[k], p);
+    x[k] = std::isnan(v) ? std::pow(x[k], p) : v;
+  }
+}
+
+void PowBaseline(double* x, int n, double p) { PowScalarBody(x, n, p); }
+
+#if defined(__x86_64__) && defined(__GNUC__)
+// The same lanes with the FMA instruction instead of libm's fma() (every AVX2 CPU has FMA).
+__attribute__((target("avx2,fma"))) void PowAvx2(double* x, int n, double p) {
+  PowScalarBody(x, n, p);
+}
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC bug 105593 (see pair_forces.cpp)
+__attribute__((target("avx512f"), always_inline)) inline __m512d Table16(
+    const double* table, __m512i index) {
+  return _mm512_permutex2var_pd(_mm512_load_pd(table), index, _mm512_load_pd(table + 8));
+}
+__attribute__((target("avx512f"), always_inline)) inline __m512d Fma(__m512d a, __m512d b,
+                                                                             __m512d c) {
+  return _mm512_fmadd_pd(a, b, c);
+}
+__attribute__((target("avx512f"), always_inline)) inline __m512d Set(double v) {
+  return _mm512_set1_pd(v);
+}
+// 8 lanes, x > 0 finite; `fallback` marks the lanes where std::pow must be taken.
+__attribute__((target("avx512f"), always_inline)) inline __m512d Pow8Lanes(
+    __m512d x, __m512d y, __mmask8& fallback) {
+  const Tables& T = kTables;
+  const __m512d one = Set(1.0);
+  const __m512d m = _mm512_getmant_pd(x, _MM_MANT_NORM_p75_1p5, _MM_MANT_SIGN_src);
+  __m512d e = _mm512_getexp_pd(x);
+  e = _mm512_mask_add_pd(e, _mm512_cmp_pd_mask(m, one, _CMP_LT_OQ), e, one);
+  const __m512i i = _mm512_srli_epi64(_mm512_castpd_si512(m), 48);  // low 4 bits index
+  const __m512d invc = Table16(T.invc, i), lch = Table16(T.logc_hi, i),
+                lcl = Table16(T.logc_lo, i);
+  const __m512d pr = _mm512_mul_pd(m, invc);
+  const __m512d r_lo = _mm512_fmsub_pd(m, invc, pr);
+  const __m512d r = _mm512_sub_pd(pr, one);
+  const __m512d a = _mm512_mul_pd(e, Set(kLn2Hi));
+  const __m512d s = _mm512_add_pd(a, lch);
+  const __m512d err1 = _mm512_sub_pd(lch, _mm512_sub_pd(s, a));
+  const __m512d t2 = _mm512_add_pd(s, r);
+  const __m512d bb = _mm512_sub_pd(t2, s);
+  const __m512d err2 =
+      _mm512_add_pd(_mm512_sub_pd(s, _mm512_sub_pd(t2, bb)), _mm512_sub_pd(r, bb));
+  const __m512d r2 = _mm512_mul_pd(r, r);
+  __m512d q = Set(kLog[0]);
+  for (int n = 1; n < 10; ++n) q = Fma(q, r, Set(kLog[n]));
+  __m512d tail = _mm512_mul_pd(r2, q);
+  __m512d corr = _mm512_fnmadd_pd(r_lo, r, r_lo);
+  corr = _mm512_add_pd(corr, Fma(e, Set(kLn2Lo), lcl));
+  corr = _mm512_add_pd(corr, _mm512_add_pd(err1, err2));
+  tail = _mm512_add_pd(tail, corr);
+  const __m512d z_hi = _mm512_mul_pd(y, t2);
+  const __m512d z_lo = Fma(y, tail, _mm512_fmsub_pd(y, t2, z_hi));
+  const __m512d kf = _mm512_roundscale_pd(_mm512_mul_pd(z_hi, Set(kSixteenOverLn2)),
+                                          _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m512d rr_hi = _mm512_fnmadd_pd(kf, Set(kLn2Hi / 16), z_hi);
+  const __m512d rr = _mm512_add_pd(_mm512_fnmadd_pd(kf, Set(kLn2Lo / 16), rr_hi), z_lo);
+  __m512d p = Set(kExp[0]);
+  for (int n = 1; n < 7; ++n) p = Fma(p, rr, Set(kExp[n]));
+  const __m512d em1 = Fma(_mm512_mul_pd(rr, rr), p, rr);
+  fallback = _mm512_cmp_pd_mask(_mm512_abs_pd(z_hi), Set(kExpLimit), _CMP_NLT_UQ);
+  // k & 15 as the low bits of kf + 1.5 2^52 (exact, |k| < 2^51), k >> 4 as floor(k / 16).
+  const __m512i k = _mm512_castpd_si512(_mm512_add_pd(kf, Set(0x1.8p52)));
+  const __m512d th = Table16(T.exp2_hi, k), tl = Table16(T.exp2_lo, k);
+  const __m512d v = _mm512_add_pd(th, Fma(th, em1, tl));
+  const __m512d scale = _mm512_roundscale_pd(_mm512_mul_pd(kf, Set(0.0625)),
+                                             _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+  return _mm512_scalef_pd(v, scale);
+}
+
+// In place, a vector at a time: lanes with x <= 0 (and the lanes past n) go in as 1 and keep
+// their x; vectors without a positive entry (e.g. padding rows of pass 1) are skipped.
+__attribute__((target("avx512f"))) void PowAvx512(double* x, int n, double p) {
+  const __m512d pv = Set(p), one = Set(1.0), zero = _mm512_setzero_pd();
   for (int k = 0; k < n; k += 8) {
     const __mmask8 in = n - k >= 8 ? __mmask8(0xFF) : __mmask8((1u << (n - k)) - 1u);
     const __m512d v = _mm512_maskz_loadu_pd(in, x + k);
     const __mmask8 positive = _mm512_cmp_pd_mask(v, zero, _CMP_GT_OQ);
-    if (positive == 0) continue;  // nothing to raise (e.g. padding rows of pass 1)
-    const __m512d y = _ZGVeN8vv_pow(_mm512_mask_blend_pd(positive, one, v), pv);
-    _mm512_mask_storeu_pd(x + k, positive, y);
+    if (positive == 0) continue;
+    __mmask8 fallback;
+    const __m512d y = Pow8Lanes(_mm512_mask_blend_pd(positive, one, v), pv, fallback);
+    const unsigned rare = positive & fallback;
+    if (rare == 0) {
+      _mm512_mask_storeu_pd(x + k, positive, y);
+      continue;
+    }
+    alignas(64) double base[8], power[8];
+    _mm512_store_pd(base, v);
+    _mm512_store_pd(power, y);
+    for (int j = 0; j < 8; ++j)
+      if ((positive >> j) & 1u) x[k + j] = (rare >> j) & 1u ? std::pow(base[j], p) : power[j];
   }
 }
-__attribute__((target("avx2"))) void Pow4(double* x, int n, double p) {
-  const __m256d pv = _mm256_set1_pd(p), one = _mm256_set1_pd(1.0), zero = _mm256_setzero_pd();
-  int k = 0;
-  for (; k + 4 <= n; k += 4) {
-    const __m256d v = _mm256_loadu_pd(x + k);
-    const __m256d positive = _mm256_cmp_pd(v, zero, _CMP_GT_OQ);
-    if (_mm256_movemask_pd(positive) == 0) continue;
-    const __m256d y = _ZGVdN4vv_pow(_mm256_blendv_pd(one, v, positive), pv);
-    _mm256_storeu_pd(x + k, _mm256_blendv_pd(v, y, positive));
-  }
-  if (k < n) {
-    alignas(32) double tail[4] = {1.0, 1.0, 1.0, 1.0};
-    for (int j = k; j < n; ++j) tail[j - k] = x[j] > 0.0 ? x[j] : 1.0;
-    _mm256_store_pd(tail, _ZGVdN4vv_pow(_mm256_load_pd(tail), pv));
-    for (int j = k; j < n; ++j)
-      if (x[j] > 0.0) x[j] = tail[j - k];
-  }
-}
+#pragma GCC diagnostic pop
 #endif
+
+using PowFn = void (*)(double*, int, double);
+const PowFn kClones[3] = MPDEM_SIMD_CLONES(Pow);
+const PowFn kBest = kClones[static_cast<int>(detail::CpuSimdLevel())];
 
 }  // namespace
 
 std::string VectorPowBackend() {
-  return kBackend == Backend::kAvx512 ? "avx512" : kBackend == Backend::kAvx2 ? "avx2" : "scalar";
+  switch (detail::CpuSimdLevel()) {
+    case detail::SimdLevel::kAvx512: return "avx512";
+    case detail::SimdLevel::kAvx2: return "avx2";
+    case detail::SimdLevel::kBaseline: break;
+  }
+  return "scalar";
 }
 
-void VectorPow::operator()(double* x, int n, double p) const {
-#ifdef MPDEM_VECTOR_POW
-  if (kBackend == Backend::kAvx512) {
-    Pow8(x, n, p);
-    return;
-  }
-  if (kBackend == Backend::kAvx2) {
-    Pow4(x, n, p);
-    return;
-  }
-#endif
-  for (int k = 0; k < n; ++k)
-    if (x[k] > 0.0) x[k] = std::pow(x[k], p);
+void VectorPow::operator()(double* x, int n, double p) const { kBest(x, n, p); }
+
+void VectorPowVariant(int variant, double* x, int n, double p) {
+  MPDEM_ASSERT(variant >= 0 && variant < 3, "pow variant out of range");
+  kClones[variant](x, n, p);
 }
 
 }  // namespace mpdem::validate::dem

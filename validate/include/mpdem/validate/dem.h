@@ -21,8 +21,9 @@
 //           grain has moved more than half the skin.
 // Wall totals are summed in fixed blocks of grains, then the blocks in order.
 // The SIMD passes are compiled for AVX-512, AVX2 and baseline x86-64 without FMA contraction,
-// so every variant gives the same bits; eta^p and tau^m come from glibc's libmvec pow (within
-// 1 ulp of std::pow; VectorPow in vector_pow.h), so the law equals the fit's to rounding.
+// so every variant gives the same bits; eta^p and tau^m come from our SIMD pow (within 1 ulp of
+// std::pow, the same bits on every CPU; VectorPow in vector_pow.h), so the law equals the fit's
+// to rounding.
 
 // Contact strain: eps = (R_i + R_j - r) / (R_i + R_j) for grains (= u/R of the law for equal
 // radii), eps = (R_i - d) / R_i for a wall at distance d from the centre.

@@ -1,12 +1,12 @@
 // Batched x^p for the DEM's pass 1: the pow_batch backend of law::ComputeGrainState.
 //
-// The multipoint law needs eta^p for every contact of every grain, and std::pow (~14 ns) was
-// most of the DEM step. This evaluates the positive entries of a grain's eta array with the
-// SIMD pow of glibc's libmvec (_ZGVeN8vv_pow on AVX-512, _ZGVdN4vv_pow on AVX2: within 1 ulp
-// of std::pow, and bitwise identical to each other on the inputs tested), so the law is the
-// same function to rounding. Without libmvec or AVX2 it falls back to std::pow (ScalarPow).
-// The choice is made once per process from the CPU, never from the thread count, so results
-// stay bitwise identical for any number of threads.
+// The multipoint law needs eta^p for every contact of every grain and tau^m for every grain,
+// and std::pow (~14 ns) was most of the DEM step. VectorPow evaluates exp(p log x) with our own
+// table-driven algorithm (validate/src/dem/vector_pow.cpp): 8 lanes at a time on AVX-512
+// (~1.3 ns per value here), lane by lane with the same operations elsewhere, within 1 ulp of
+// std::pow (tested), so the law is the same function to rounding. Every variant gives the same
+// bits (tested), so DEM results do not depend on the CPU or its libm; the variant is chosen once
+// per process from the CPU, never from the thread count.
 #pragma once
 
 #include <string>
@@ -18,7 +18,11 @@ struct VectorPow {
   void operator()(double* x, int n, double p) const;
 };
 
-// "avx512", "avx2" or "scalar": the evaluator VectorPow uses on this machine.
+// "avx512", "avx2" or "scalar": the variant VectorPow uses on this machine.
 std::string VectorPowBackend();
+
+// For tests: one variant (0 scalar with libm's fma, 1 scalar with the FMA instruction (AVX2
+// CPUs), 2 AVX-512); the caller checks that this CPU runs it (detail::CpuSimdLevel).
+void VectorPowVariant(int variant, double* x, int n, double p);
 
 }  // namespace mpdem::validate::dem
