@@ -23,7 +23,8 @@ struct PairGrains {
 
 // Per-pair arrays, indexed by pair k. On entry slot[4k..4k+3] = eps_eff, F_ji of the lower
 // grain, F_ji of the upper grain, eps; on exit slot[4k..4k+2] = force F on the lower grain (N),
-// slot[4k+3] = contact stiffness k_n + k_t (N/m, 0: no force), and torque_x/y/z[k] = n x F
+// slot[4k+3] = contact stiffness k_n + k_t (N/m; a pair without force holds +0 in all four and
+// in its torque arm, which pass 3 sums without a test), and torque_x/y/z[k] = n x F
 // (N; n the unit normal from the lower to the upper grain): both grains' torque is their
 // radius times it (r_a n x F and r_c (-n) x (-F)). Only the tangential force contributes to
 // n x F, and it comes from a spring kept in float, so float loses nothing it had.
