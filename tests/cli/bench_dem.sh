@@ -7,6 +7,7 @@ for f in grains contacts ns_per_particle_step peak_rss_bytes array_bytes_per_gra
 done
 expect_eq 2000 "$(jq .grains out)" "grains"
 jq -e '.coordination >= 6' out > /dev/null || fail "bench dem: the packing is not dense"
+jq -e '.listed_pairs >= .contacts' out > /dev/null || fail "bench dem: fewer listed pairs than contacts"
 for p in neighbours strains law pairs grains; do
   jq -e ".ns_per_particle_step_by_pass.$p >= 0" out > /dev/null || fail "bench dem: pass $p"
 done
