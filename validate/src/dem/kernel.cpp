@@ -50,7 +50,7 @@ inline bool FartherThan(double distance_m, double reach_m) {
 // The same for the cylinder, from rho^2 = x^2 + y^2 of the grain centre.
 inline bool FartherFromCylinderThan(double rho2_m2, double die_radius_m, double reach_m) {
   const double inner = die_radius_m - reach_m * (1.0 + 1e-9);
-  return inner > 0.0 && rho2_m2 < inner * inner * (1.0 - 1e-12);
+  return (inner > 0.0) & (rho2_m2 < inner * inner * (1.0 - 1e-12));  // no branch: both cheap
 }
 
 }  // namespace
@@ -534,6 +534,7 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
   const double zeta_n = options_.normal_damping_ratio, zeta_t = options_.drag_damping_ratio;
   const double floor = options_.eta_floor, n_exp = stiffness_exponent_;
   const double gravity = options_.gravity_m_per_s2, mass_scaling = options_.mass_scaling;
+  const bool has_gravity = gravity != 0.0;
   const double beta = lp.beta;
   const int blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::array<double, 3>> block_loads(blocks, {0.0, 0.0, 0.0});
@@ -581,7 +582,10 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
         // (c, j), c < j: c gets F and r_c n x F (pass 2 stored n x F). Pairs without force
         // hold zeros (pass 2), so every pair is summed: no branch (a test of slot[3] that
         // mispredicted cost 8 of this pass's 36 ns per grain).
-        double fx = 0.0, fy = 0.0, fz = -gravity / (Motion(c)[kInvMass] * mass_scaling);
+        // Weight m g along -z (the unscaled mass: the scaled one is 1 / inv_mass). Without
+        // gravity the signed zero the division gives, without a division per grain.
+        double fx = 0.0, fy = 0.0,
+               fz = has_gravity ? -gravity / (Motion(c)[kInvMass] * mass_scaling) : -gravity * 0.0;
         double gx = 0.0, gy = 0.0, gz = 0.0, k_sum = 0.0;
         for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
           const std::uint32_t k = upper_pair[u];
