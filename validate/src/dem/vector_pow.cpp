@@ -1,7 +1,7 @@
 // VectorPow: x^p = exp(p log x) over an array in place, non-positive entries left as they are.
 //
 // One algorithm, written twice with the same IEEE operations in the same order: PowLane (scalar,
-// std::fma; the baseline and AVX2 clones) and Pow8Avx512 (8 lanes). So every CPU gives the same
+// std::fma; the baseline and AVX2 clones) and Pow8Lanes (AVX-512). So every CPU gives the same
 // bits (tested), and the DEM's results do not depend on the machine's libm.
 //
 //   log x:  x = 2^e m, m in [0.75, 1.5) (AVX-512 getmant/getexp); 16 subintervals of m, indexed
@@ -14,9 +14,11 @@
 //   exp z:  k = round(16 z / ln2), rr = z - k ln2/16 (ln2/16 as 32-bit head + tail, k ln2_hi
 //           exact), |rr| < 0.022; exp(rr) - 1 by its Taylor series to rr^8 (< 2^-59);
 //           2^(k/16) = 2^(k >> 4) 2^((k & 15)/16), the latter from a double-double table.
-// Error before the final rounding < 0.1 ulp, so the result is within 1 ulp of std::pow (glibc's,
-// < 0.52 ulp): tested over 10^7 inputs (about 0.7% differ from std::pow, by 1 ulp; libmvec's SIMD
-// pow, which this replaced at 2.7 ns per value against 1.3 here, differed in a quarter of them).
+// Error before the final rounding: about 2^-57 relative by the sizes of the neglected and
+// rounded terms (an estimate, not a proof), so the result is within 1 ulp of std::pow (glibc's,
+// < 0.52 ulp), which the tests check over the double range; over 10^7 inputs 0.7% differed from
+// std::pow, by 1 ulp (libmvec's SIMD pow, which this replaced at 2.7 ns per value against 1.3
+// here, differed in a quarter of them).
 // Lanes where |z| >= 700 (results near or beyond the double range), or z is NaN, take std::pow.
 #include "mpdem/validate/vector_pow.h"
 
