@@ -578,15 +578,16 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
       contacts.Clear();
       for (int c = i_begin; c < i_end; ++c) {
         double* sum = &sums[7 * static_cast<std::size_t>(c - i_begin)];
-        // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair
-        // (c, j), c < j: c gets F and r_c n x F (pass 2 stored n x F). Pairs without force
-        // hold zeros (pass 2), so every pair is summed: no branch (a test of slot[3] that
-        // mispredicted cost 8 of this pass's 36 ns per grain).
         // Weight m g along -z (the unscaled mass: the scaled one is 1 / inv_mass). Without
         // gravity the signed zero the division gives, without a division per grain.
         double fx = 0.0, fy = 0.0,
                fz = has_gravity ? -gravity / (Motion(c)[kInvMass] * mass_scaling) : -gravity * 0.0;
         double gx = 0.0, gy = 0.0, gz = 0.0, k_sum = 0.0;
+        // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair
+        // (c, j), c < j: c gets F and r_c n x F (pass 2 stored n x F). Pairs without force
+        // hold zeros (pass 2), so every pair is summed without a test (skipping them by a test
+        // of slot[3] cost 8 of this pass's 36 ns per grain, though nearly every listed pair of
+        // the benchmark is a contact).
         for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
           const std::uint32_t k = upper_pair[u];
           const double* slot = slots + 4 * k;
