@@ -2,7 +2,7 @@
 # Side-by-side benchmarks of mpdem's kernels against the Debian `lammps` package, measured in
 # the same run (issue 3 and 5: figures are reported as ratios against the peer measured now).
 #
-# Usage: tests/bench/side_by_side.sh MPDEM_EXE [--quick] [--json FILE]
+# Usage: tests/bench/side_by_side.sh MPDEM_EXE [--quick] [--rounds N] [--json FILE]
 #   PD : `mpdem bench pd` on the LAMMPS comparison lattice (cubic sphere, 4 169 nodes, δ = 3h,
 #        ω = 1/|ξ|) at 1 and 2 threads vs `pair_style peri/lps` on 1 and 2 MPI ranks.
 #   DEM: `mpdem bench dem` on a dense packing vs `pair_style gran/hertz/history` on the same
@@ -10,15 +10,23 @@
 #   fit: `mpdem bench fit` (no peer; target < 1 s).
 # --quick shortens the runs (fewer steps, 2 000 grains) so that the README test can run this
 # script in seconds; the figures it prints are then noisier, never different in kind.
+# --rounds N repeats the DEM comparison N times, mpdem and LAMMPS back to back in each round
+# (default 5, 1 with --quick): on a shared VM identical runs scatter by up to 30%, so the table
+# gives the median and the range over the rounds, and the median of the per-round ratios.
 # Prints one markdown table; --json FILE also writes every raw measurement as JSON lines.
 set -euo pipefail
-exe=${1:?usage: side_by_side.sh MPDEM_EXE [--quick] [--json FILE]}
+exe=${1:?usage: side_by_side.sh MPDEM_EXE [--quick] [--rounds N] [--json FILE]}
 shift
 quick=0
 json_out=""
+rounds=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) quick=1 ;;
+    --rounds)
+      rounds=${2:?--rounds needs a number}
+      case "$rounds" in ''|*[!0-9]*|0) echo "side_by_side.sh: --rounds needs a positive integer, got '$rounds'" >&2; exit 2 ;; esac
+      shift ;;
     --json) json_out=${2:?--json needs a file}; shift ;;
     *) echo "side_by_side.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
@@ -31,8 +39,8 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 mpirun_root=(mpirun --allow-run-as-root --oversubscribe)
 
-if [ "$quick" = 1 ]; then pd_steps=3; lmp_steps=40; dem_grains=2000; dem_steps=40
-else pd_steps=10; lmp_steps=200; dem_grains=10000; dem_steps=200; fi
+if [ "$quick" = 1 ]; then pd_steps=3; lmp_steps=40; dem_grains=2000; dem_steps=40; : "${rounds:=1}"
+else pd_steps=10; lmp_steps=200; dem_grains=10000; dem_steps=200; : "${rounds:=5}"; fi
 
 # --- PD ---------------------------------------------------------------------------------------
 for t in 1 2; do
@@ -55,12 +63,15 @@ PY
 done
 
 # --- DEM --------------------------------------------------------------------------------------
-bash "$here/validate/lammps/run_bench.sh" "$exe" "$dem_grains" "$dem_steps" \
-  | python3 -c 'import json,sys
+for round in $(seq 1 "$rounds"); do
+  bash "$here/validate/lammps/run_bench.sh" "$exe" "$dem_grains" "$dem_steps" \
+    | python3 -c 'import json,sys
 for line in sys.stdin:
     line=line.strip()
     if line.startswith("{"):
-        d=json.loads(line); d["kernel"]="dem"; print(json.dumps(d))' >> "$work/raw.jsonl"
+        d=json.loads(line); d["kernel"]="dem"; d["round"]=int(sys.argv[1]); print(json.dumps(d))' \
+      "$round" >> "$work/raw.jsonl"
+done
 
 # --- fit --------------------------------------------------------------------------------------
 "$exe" bench fit --json \
@@ -71,7 +82,7 @@ for line in sys.stdin:
 
 # --- table ------------------------------------------------------------------------------------
 python3 - "$work/raw.jsonl" "$(uptime)" <<'PY'
-import json, sys
+import json, statistics, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
 def pick(kernel, peer, n):
     for r in rows:
@@ -89,13 +100,27 @@ for n in (1, 2):
     print("| PD, %d nodes, %d thread(s) / rank(s) | %.0f ns/node-step (%.2f ns/bond, %d B/bond) | %.0f ns/node-step | %.2f× |"
           % (m["nodes"], n, m["ns_per_node_step"], m["ns_per_bond_update"], m["bytes_per_bond"],
              l["ns_per_node_step"], l["ns_per_node_step"] / m["ns_per_node_step"]))
+def spread(values, fmt):
+    # median, and the range when there is more than one round
+    v = sorted(values)
+    med = statistics.median(v)
+    return fmt % med if len(v) == 1 else (fmt + " (%s–%s)") % (med, fmt % v[0], fmt % v[-1])
 for n in (1, 2):
-    m, l = pick("dem", False, n), pick("dem", True, n)
+    dem = [r for r in rows if r["kernel"] == "dem"]
+    ours = {r["round"]: r for r in dem if "peer" not in r and r.get("threads") == n}
+    peer = {r["round"]: r for r in dem if "peer" in r and r["ranks"] == n}
+    rounds = sorted(set(ours) & set(peer))
+    if not rounds:
+        raise SystemExit("side_by_side.sh: missing DEM measurement at %d thread(s) / rank(s)" % n)
+    m, l = ours[rounds[0]], peer[rounds[0]]
     mem = l.get("max_rank_memory_MB")
-    print("| DEM, %d grains (coordination %.2f), %d thread(s) / rank(s) | %.0f ns/particle-step, %.0f B/grain | %.0f ns/particle-step%s | %.2f× |"
-          % (m["grains"], m["coordination"], n, m["ns_per_particle_step"], m["array_bytes_per_grain"],
-             l["ns_per_particle_step"], (", %.0f B/grain" % (mem * 1e6 * n / l["grains"])) if mem else "",
-             l["ns_per_particle_step"] / m["ns_per_particle_step"]))
+    ratios = [peer[k]["ns_per_particle_step"] / ours[k]["ns_per_particle_step"] for k in rounds]
+    print("| DEM, %d grains (coordination %.2f), %d thread(s) / rank(s), %d round(s) | %s ns/particle-step, %.0f B/grain | %s ns/particle-step%s | %s× |"
+          % (m["grains"], m["coordination"], n, len(rounds),
+             spread([ours[k]["ns_per_particle_step"] for k in rounds], "%.0f"), m["array_bytes_per_grain"],
+             spread([peer[k]["ns_per_particle_step"] for k in rounds], "%.0f"),
+             (", %.0f B/grain" % (mem * 1e6 * n / l["grains"])) if mem else "",
+             spread(ratios, "%.2f")))
 f = [r for r in rows if r["kernel"] == "fit"][0]
 print("| fit, %d parameters, %d residuals incl. covariance | %.2f s | — | target < %.0f s |"
       % (f["free_parameters"], f["residuals"], f["seconds_per_fit"], f["target_seconds"]))

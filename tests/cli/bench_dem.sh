@@ -16,4 +16,10 @@ jq -e '([.ns_per_particle_step_by_pass[]] | add) <= .ns_per_particle_step * 1.00
 jq -e '.ns_per_particle_step_by_pass.law > 0 and .ns_per_particle_step_by_pass.pairs > 0' out \
   > /dev/null || fail "bench dem: law and pair passes timed"
 expect_exit 2 "$MPDEM" bench dem --grains 0
+# The side-by-side script's round count (make bench BENCH_ARGS="--rounds N") is checked first.
+side_by_side="$(dirname "$0")/../bench/side_by_side.sh"
+for bad in 0 -1 two; do
+  expect_exit 2 bash "$side_by_side" "$MPDEM" --rounds "$bad"
+  contains "$WORK/err" "--rounds needs a positive integer, got '$bad'"
+done
 pass "bench dem"
