@@ -27,6 +27,7 @@ using detail::kVx, detail::kVy, detail::kVz, detail::kInvMass, detail::kWx, deta
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kBlock = 256;  // grains per block of the fixed-order wall sums
+static_assert(kBlock <= 256, "pair_lower_in_block_ holds a grain's offset in its block in a byte");
 
 struct Vec3 {
   double x, y, z;
@@ -299,6 +300,12 @@ void System::BuildNeighbours(int threads) {
   upper_offsets_.swap(upper_offsets);
   upper_pair_.swap(upper_pair);
   strain_max_.swap(strain_max);
+  pair_lower_in_block_.assign(pairs, 0);
+  pair_lower_in_block_.shrink_to_fit();
+  for (int i = 0; i < n; ++i)
+    std::fill(pair_lower_in_block_.begin() + pair_offsets_[i],
+              pair_lower_in_block_.begin() + pair_offsets_[i + 1],
+              static_cast<std::uint8_t>(i % kBlock));
   spring_x_.swap(spring_x);
   spring_y_.swap(spring_y);
   spring_z_.swap(spring_z);
@@ -329,9 +336,10 @@ std::pair<std::uint32_t, std::uint32_t> System::LowerGrainsOfBlock(
   const int i_begin = b * kBlock, i_end = std::min(size(), (b + 1) * kBlock);
   const std::uint32_t begin = pair_offsets_[i_begin], end = pair_offsets_[i_end];
   lower.resize(end - begin);
-  for (int i = i_begin; i < i_end; ++i)
-    std::fill(lower.begin() + (pair_offsets_[i] - begin),
-              lower.begin() + (pair_offsets_[i + 1] - begin), static_cast<std::uint32_t>(i));
+  const std::uint8_t* offset = pair_lower_in_block_.data() + begin;
+  std::uint32_t* out = lower.data();
+  const auto base = static_cast<std::uint32_t>(i_begin);
+  for (std::uint32_t p = 0; p < end - begin; ++p) out[p] = base + offset[p];  // vectorised
   return {begin, end};
 }
 
@@ -817,6 +825,7 @@ std::size_t System::MemoryBytes() const {
     bytes += v->capacity() * sizeof(float);
   for (const auto* v : {&pair_offsets_, &pair_j_, &upper_offsets_, &upper_pair_})
     bytes += v->capacity() * sizeof(std::uint32_t);
+  bytes += pair_lower_in_block_.capacity() * sizeof(std::uint8_t);
   return bytes;
 }
 

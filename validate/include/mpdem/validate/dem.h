@@ -220,6 +220,10 @@ class System {
   std::vector<std::uint32_t> pair_offsets_, pair_j_;
   std::vector<std::uint32_t> upper_offsets_, upper_pair_;
   std::vector<float> strain_max_;
+  // The lower grain of pair k as its offset in its block of 256 grains (1 byte a pair): the
+  // pair passes need each pair's lower grain, and rebuilding it from the offsets every pass
+  // cost more than reading it.
+  std::vector<std::uint8_t> pair_lower_in_block_;
   std::vector<float> spring_x_, spring_y_, spring_z_;  // Cundall-Strack spring per pair (m)
   // Per pair and step, 4 numbers per pair together (pair_forces.h): pass 0 leaves eps_eff in
   // [0] and eps in [3], pass 1 F_ji of the lower grain in [1] and of the upper in [2]; pass 2
