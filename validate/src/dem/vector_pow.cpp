@@ -1,8 +1,9 @@
 // VectorPow: x^p = exp(p log x) over an array in place, non-positive entries left as they are.
 //
-// One algorithm, written twice with the same IEEE operations in the same order: PowLane (scalar,
-// std::fma; the baseline and AVX2 clones) and Pow8Lanes (AVX-512). So every CPU gives the same
-// bits (tested), and the DEM's results do not depend on the machine's libm.
+// One algorithm, written three times with the same IEEE operations in the same order: PowLane
+// (scalar, std::fma; the baseline clone and tails), Pow4Lanes (AVX2 + FMA) and Pow8Lanes
+// (AVX-512). So every CPU gives the same bits (tested), and the DEM's results do not depend on
+// the machine's libm.
 //
 //   log x:  x = 2^e m, m in [0.75, 1.5) (AVX-512 getmant/getexp); 16 subintervals of m, indexed
 //           by the exponent's last bit and the fraction's top 4 bits, each with invc ~ 1/c at its
@@ -142,9 +143,105 @@ __attribute__((always_inline)) inline void PowScalarBody(double* x, int n, doubl
 void PowBaseline(double* x, int n, double p) { PowScalarBody(x, n, p); }
 
 #if defined(__x86_64__) && defined(__GNUC__)
-// The same lanes with the FMA instruction instead of libm's fma() (every AVX2 CPU has FMA).
+// AVX2 (+ FMA, which every AVX2 CPU has): 4 lanes of PowLane's operations. Without AVX-512's
+// getmant/getexp, permutes and scalef: the same bit operations as PowLane, the tables gathered,
+// and 2^(k >> 4) built from its bits (the result is a normal number, so the product is exact,
+// as ldexp). Its arithmetic from r on is Pow8Lanes' line for line (`duplicates` pairs them):
+// one body per ISA because GCC does not inline target-specific intrinsics through a shared
+// generic template; the variant test checks that the three forms give the same bits.
+#define MPDEM_AVX2 __attribute__((target("avx2,fma"), always_inline)) inline
+MPDEM_AVX2 __m256d Set4(double v) { return _mm256_set1_pd(v); }
+MPDEM_AVX2 __m256i Set4i(std::uint64_t v) { return _mm256_set1_epi64x(static_cast<long long>(v)); }
+MPDEM_AVX2 __m256d Gather4(const double* table, __m256i index) {
+  return _mm256_i64gather_pd(table, index, sizeof(double));
+}
+// Lanes of x > 0 finite; `fallback` marks (all bits) the lanes where std::pow must be taken.
+MPDEM_AVX2 __m256d Pow4Lanes(__m256d x, __m256d y, __m256d& fallback) {
+  const Tables& T = kTables;
+  const __m256d one = Set4(1.0);
+  const __m256d subnormal = _mm256_cmp_pd(x, Set4(0x1p-1022), _CMP_LT_OQ);
+  const __m256i bits = _mm256_castpd_si256(_mm256_blendv_pd(x, _mm256_mul_pd(x, Set4(0x1p54)), subnormal));
+  const __m256i upper = _mm256_and_si256(_mm256_srli_epi64(bits, 51), Set4i(1));
+  const __m256i m_bits = _mm256_or_si256(
+      _mm256_and_si256(bits, Set4i((std::uint64_t{1} << 52) - 1)),
+      _mm256_slli_epi64(_mm256_sub_epi64(Set4i(0x3FF), upper), 52));
+  const __m256d m = _mm256_castsi256_pd(m_bits);
+  // The biased exponent (< 2^11) as a double: its bits under 2^52's, minus 2^52 (exact).
+  const __m256i field = _mm256_and_si256(_mm256_srli_epi64(bits, 52), Set4i(0x7FF));
+  const __m256d biased =
+      _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(field, Set4i(0x4330000000000000))),
+                    Set4(0x1p52));
+  __m256d e = _mm256_sub_pd(_mm256_sub_pd(biased, Set4(1023.0)),
+                            _mm256_and_pd(subnormal, Set4(54.0)));
+  e = _mm256_add_pd(e, _mm256_and_pd(_mm256_cmp_pd(m, one, _CMP_LT_OQ), one));
+  const __m256i i = _mm256_and_si256(_mm256_srli_epi64(m_bits, 48), Set4i(15));
+  const __m256d invc = Gather4(T.invc, i), lch = Gather4(T.logc_hi, i), lcl = Gather4(T.logc_lo, i);
+  const __m256d pr = _mm256_mul_pd(m, invc);
+  const __m256d r_lo = _mm256_fmsub_pd(m, invc, pr);
+  const __m256d r = _mm256_sub_pd(pr, one);
+  const __m256d a = _mm256_mul_pd(e, Set4(kLn2Hi));
+  const __m256d s = _mm256_add_pd(a, lch);
+  const __m256d err1 = _mm256_sub_pd(lch, _mm256_sub_pd(s, a));
+  const __m256d t2 = _mm256_add_pd(s, r);
+  const __m256d bb = _mm256_sub_pd(t2, s);
+  const __m256d err2 =
+      _mm256_add_pd(_mm256_sub_pd(s, _mm256_sub_pd(t2, bb)), _mm256_sub_pd(r, bb));
+  const __m256d r2 = _mm256_mul_pd(r, r);
+  __m256d q = Set4(kLog[0]);
+  for (int n = 1; n < 10; ++n) q = _mm256_fmadd_pd(q, r, Set4(kLog[n]));
+  __m256d tail = _mm256_mul_pd(r2, q);
+  __m256d corr = _mm256_fnmadd_pd(r_lo, r, r_lo);
+  corr = _mm256_add_pd(corr, _mm256_fmadd_pd(e, Set4(kLn2Lo), lcl));
+  corr = _mm256_add_pd(corr, _mm256_add_pd(err1, err2));
+  tail = _mm256_add_pd(tail, corr);
+  const __m256d z_hi = _mm256_mul_pd(y, t2);
+  const __m256d z_lo = _mm256_fmadd_pd(y, tail, _mm256_fmsub_pd(y, t2, z_hi));
+  const __m256d kf = _mm256_round_pd(_mm256_mul_pd(z_hi, Set4(kSixteenOverLn2)),
+                                     _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m256d rr_hi = _mm256_fnmadd_pd(kf, Set4(kLn2Hi / 16), z_hi);
+  const __m256d rr = _mm256_add_pd(_mm256_fnmadd_pd(kf, Set4(kLn2Lo / 16), rr_hi), z_lo);
+  __m256d pe = Set4(kExp[0]);
+  for (int n = 1; n < 7; ++n) pe = _mm256_fmadd_pd(pe, rr, Set4(kExp[n]));
+  const __m256d em1 = _mm256_fmadd_pd(_mm256_mul_pd(rr, rr), pe, rr);
+  const __m256d abs_z = _mm256_andnot_pd(Set4(-0.0), z_hi);
+  fallback = _mm256_cmp_pd(abs_z, Set4(kExpLimit), _CMP_NLT_UQ);
+  // k & 15 from the low bits of kf + 1.5 2^52 (exact, |k| < 2^51), as in the AVX-512 lanes.
+  const __m256i k = _mm256_and_si256(_mm256_castpd_si256(_mm256_add_pd(kf, Set4(0x1.8p52))),
+                                     Set4i(15));
+  const __m256d th = Gather4(T.exp2_hi, k), tl = Gather4(T.exp2_lo, k);
+  const __m256d v = _mm256_add_pd(th, _mm256_fmadd_pd(th, em1, tl));
+  // 2^(k >> 4): floor(k / 16) through the same shifter, then its exponent bits (|k >> 4| < 1023
+  // wherever the lane is used).
+  const __m256d scale = _mm256_round_pd(_mm256_mul_pd(kf, Set4(0.0625)),
+                                        _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+  const __m256i n = _mm256_sub_epi64(_mm256_castpd_si256(_mm256_add_pd(scale, Set4(0x1.8p52))),
+                                     _mm256_castpd_si256(Set4(0x1.8p52)));
+  const __m256d two_n = _mm256_castsi256_pd(_mm256_slli_epi64(_mm256_add_epi64(n, Set4i(1023)), 52));
+  return _mm256_mul_pd(v, two_n);
+}
+#undef MPDEM_AVX2
+
+// In place, 4 lanes at a time, as PowAvx512 (lanes with x <= 0 go in as 1 and keep their x).
 __attribute__((target("avx2,fma"))) void PowAvx2(double* x, int n, double p) {
-  PowScalarBody(x, n, p);
+  const __m256d pv = Set4(p), one = Set4(1.0), zero = _mm256_setzero_pd();
+  int k = 0;
+  for (; k + 4 <= n; k += 4) {
+    const __m256d v = _mm256_loadu_pd(x + k);
+    const __m256d positive = _mm256_cmp_pd(v, zero, _CMP_GT_OQ);
+    const int positive_bits = _mm256_movemask_pd(positive);
+    if (positive_bits == 0) continue;
+    __m256d fallback;
+    const __m256d y = Pow4Lanes(_mm256_blendv_pd(one, v, positive), pv, fallback);
+    _mm256_storeu_pd(x + k, _mm256_blendv_pd(v, y, positive));
+    const int rare = positive_bits & _mm256_movemask_pd(fallback);
+    if (rare != 0) {
+      alignas(32) double base[4];
+      _mm256_store_pd(base, v);
+      for (int j = 0; j < 4; ++j)
+        if ((rare >> j) & 1) x[k + j] = std::pow(base[j], p);
+    }
+  }
+  PowScalarBody(x + k, n - k, p);  // the tail: the same operations lane by lane
 }
 
 #pragma GCC diagnostic push

@@ -3,7 +3,8 @@
 // The multipoint law needs eta^p for every contact of every grain and tau^m for every grain,
 // and std::pow (~14 ns) was most of the DEM step. VectorPow evaluates exp(p log x) with our own
 // table-driven algorithm (validate/src/dem/vector_pow.cpp): 8 lanes at a time on AVX-512
-// (~1.3 ns per value here), lane by lane with the same operations elsewhere, within 1 ulp of
+// (~1.3-1.6 ns per value here), 4 on AVX2 (~5 ns, as libmvec's AVX2 pow), lane by lane with
+// the same operations elsewhere (~60 ns: libm's fma() per operation), within 1 ulp of
 // std::pow (tested), so the law is the same function to rounding. Every variant gives the same
 // bits (tested), so DEM results do not depend on the CPU or its libm; the variant is chosen once
 // per process from the CPU, never from the thread count.
@@ -21,8 +22,8 @@ struct VectorPow {
 // "avx512", "avx2" or "scalar": the variant VectorPow uses on this machine.
 std::string VectorPowBackend();
 
-// For tests: one variant (0 scalar with libm's fma, 1 scalar with the FMA instruction (AVX2
-// CPUs), 2 AVX-512); the caller checks that this CPU runs it (detail::CpuSimdLevel).
+// For tests: one variant (0 scalar with libm's fma, 1 AVX2 + FMA, 2 AVX-512); the caller checks
+// that this CPU runs it (detail::CpuSimdLevel).
 void VectorPowVariant(int variant, double* x, int n, double p);
 
 }  // namespace mpdem::validate::dem
