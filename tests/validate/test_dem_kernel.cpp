@@ -602,6 +602,7 @@ TEST(DemKernel, CellListFindsTheBruteForcePairs) {
     const auto listed = system.ListedPairs();
     const auto brute = system.BruteForcePairs(system.list_cutoff_margin_m());
     EXPECT_EQ(listed, brute) << "round " << round;
+    EXPECT_EQ(system.listed_pair_count(), listed.size());
     const auto touching = system.BruteForcePairs(0.0);
     EXPECT_TRUE(std::includes(listed.begin(), listed.end(), touching.begin(), touching.end()));
     EXPECT_GT(touching.size(), 0u);

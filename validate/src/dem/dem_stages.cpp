@@ -606,7 +606,7 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
   if (json) {
     Json j{{"grains", grains},
            {"contacts", m.contacts},
-           {"listed_pairs", system.ListedPairs().size()},  // contacts + pairs within the skin
+           {"listed_pairs", system.listed_pair_count()},  // contacts + pairs within the skin
            {"coordination", m.coordination},
            {"steps", steps},
            {"threads", threads},

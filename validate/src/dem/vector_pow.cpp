@@ -316,16 +316,14 @@ __attribute__((target("avx512f"))) void PowAvx512(double* x, int n, double p) {
     if (positive == 0) continue;
     __mmask8 fallback;
     const __m512d y = Pow8Lanes(_mm512_mask_blend_pd(positive, one, v), pv, fallback);
+    _mm512_mask_storeu_pd(x + k, positive, y);
     const unsigned rare = positive & fallback;
-    if (rare == 0) {
-      _mm512_mask_storeu_pd(x + k, positive, y);
-      continue;
+    if (rare != 0) {
+      alignas(64) double base[8];
+      _mm512_store_pd(base, v);
+      for (int j = 0; j < 8; ++j)
+        if ((rare >> j) & 1u) x[k + j] = std::pow(base[j], p);
     }
-    alignas(64) double base[8], power[8];
-    _mm512_store_pd(base, v);
-    _mm512_store_pd(power, y);
-    for (int j = 0; j < 8; ++j)
-      if ((positive >> j) & 1u) x[k + j] = (rare >> j) & 1u ? std::pow(base[j], p) : power[j];
   }
 }
 #pragma GCC diagnostic pop

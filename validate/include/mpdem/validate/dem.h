@@ -176,6 +176,7 @@ class System {
   // for tests of the cell list.
   std::vector<std::pair<int, int>> BruteForcePairs(double cutoff_margin_m) const;
   std::vector<std::pair<int, int>> ListedPairs() const;  // i < j, from the neighbour list
+  std::size_t listed_pair_count() const { return pair_j_.size(); }  // ListedPairs().size()
   double list_cutoff_margin_m() const { return list_margin_m_; }
   // Bytes held by the arrays of this system (grains, lists, history, cells).
   std::size_t MemoryBytes() const;
