@@ -11,8 +11,12 @@
 # --quick shortens the runs (fewer steps, 2 000 grains) so that the README test can run this
 # script in seconds; the figures it prints are then noisier, never different in kind.
 # --rounds N repeats the DEM comparison N times, mpdem and LAMMPS back to back in each round
-# (default 5, 1 with --quick): on a shared VM identical runs scatter by up to 30%, so the table
+# (default 6, 1 with --quick): on a shared VM identical runs scatter by up to 30%, so the table
 # gives the median and the range over the rounds, and the median of the per-round ratios.
+# Both codes run on the same cores (tests/validate/lammps/run_bench.sh): one thread and one
+# rank on the same CPU, round r on CPU (r - 1) mod nproc, so that every core is measured;
+# two threads bound one per core as mpirun binds two ranks. The table adds the one-thread
+# ratio per core with what the core delivered (`core.vector_fma_ns`, engine/src/core_probe.cpp).
 # Prints one markdown table; --json FILE also writes every raw measurement as JSON lines.
 set -euo pipefail
 exe=${1:?usage: side_by_side.sh MPDEM_EXE [--quick] [--rounds N] [--json FILE]}
@@ -40,16 +44,21 @@ trap 'rm -rf "$work"' EXIT
 mpirun_root=(mpirun --allow-run-as-root --oversubscribe)
 
 if [ "$quick" = 1 ]; then pd_steps=3; lmp_steps=40; dem_grains=2000; dem_steps=40; : "${rounds:=1}"
-else pd_steps=10; lmp_steps=200; dem_grains=10000; dem_steps=200; : "${rounds:=5}"; fi
+else pd_steps=10; lmp_steps=200; dem_grains=10000; dem_steps=200; : "${rounds:=6}"; fi
 
 # --- PD ---------------------------------------------------------------------------------------
+ncpu=$(nproc)
+# PD: one thread and one rank on CPU 0, two bound one per core (as the DEM rounds).
 for t in 1 2; do
-  "$exe" bench pd --node-set cubic --nodes-across 20 --steps "$pd_steps" --threads "$t" --json \
+  if [ "$t" = 1 ]; then pin=(taskset -c 0); else pin=(env OMP_PLACES=cores OMP_PROC_BIND=spread); fi
+  "${pin[@]}" "$exe" bench pd --node-set cubic --nodes-across 20 --steps "$pd_steps" --threads "$t" --json \
     | python3 -c 'import json,sys; d=json.load(sys.stdin); d["kernel"]="pd"; print(json.dumps(d))' \
     >> "$work/raw.jsonl"
 done
 for np in 1 2; do
-  (cd "$work" && "${mpirun_root[@]}" -np "$np" lmp -in "$here/calibrate/pd/lammps/in.peri_lps_sphere" \
+  if [ "$np" = 1 ]; then launch=(taskset -c 0 "${mpirun_root[@]}" --bind-to none -np 1)
+  else launch=("${mpirun_root[@]}" -np 2); fi
+  (cd "$work" && "${launch[@]}" lmp -in "$here/calibrate/pd/lammps/in.peri_lps_sphere" \
      -var steps "$lmp_steps" -log "pd_lmp_$np.log" -screen none)
   python3 - "$work/pd_lmp_$np.log" "$lmp_steps" "$np" >> "$work/raw.jsonl" <<'PY'
 import json, re, sys
@@ -64,13 +73,14 @@ done
 
 # --- DEM --------------------------------------------------------------------------------------
 for round in $(seq 1 "$rounds"); do
-  bash "$here/validate/lammps/run_bench.sh" "$exe" "$dem_grains" "$dem_steps" \
+  cpu=$(( (round - 1) % ncpu ))
+  bash "$here/validate/lammps/run_bench.sh" "$exe" "$dem_grains" "$dem_steps" "$cpu" \
     | python3 -c 'import json,sys
 for line in sys.stdin:
     line=line.strip()
     if line.startswith("{"):
-        d=json.loads(line); d["kernel"]="dem"; d["round"]=int(sys.argv[1]); print(json.dumps(d))' \
-      "$round" >> "$work/raw.jsonl"
+        d=json.loads(line); d["kernel"]="dem"; d["round"]=int(sys.argv[1]); d["round_cpu"]=int(sys.argv[2]); print(json.dumps(d))' \
+      "$round" "$cpu" >> "$work/raw.jsonl"
 done
 
 # --- fit --------------------------------------------------------------------------------------
@@ -121,9 +131,26 @@ for n in (1, 2):
              spread([peer[k]["ns_per_particle_step"] for k in rounds], "%.0f"),
              (", %.0f B/grain" % (mem * 1e6 * n / l["grains"])) if mem else "",
              spread(ratios, "%.2f")))
+# One thread per core: the rounds on each CPU, the ratio there and what the core delivered.
+dem = [r for r in rows if r["kernel"] == "dem"]
+ours1 = {r["round"]: r for r in dem if "peer" not in r and r.get("threads") == 1}
+peer1 = {r["round"]: r for r in dem if "peer" in r and r["ranks"] == 1}
+per_core = []
+for cpu in sorted({r["round_cpu"] for r in ours1.values()}):
+    ks = [k for k in sorted(set(ours1) & set(peer1)) if ours1[k]["round_cpu"] == cpu]
+    if not ks:
+        continue
+    fma = [ours1[k]["core"]["vector_fma_ns"] for k in ks if ours1[k]["core"].get("vector_fma_ns")]
+    per_core.append("CPU %d: %d round(s), mpdem %s ns, LAMMPS %s ns, ratio %s%s" % (
+        cpu, len(ks), spread([ours1[k]["ns_per_particle_step"] for k in ks], "%.0f"),
+        spread([peer1[k]["ns_per_particle_step"] for k in ks], "%.0f"),
+        spread([peer1[k]["ns_per_particle_step"] / ours1[k]["ns_per_particle_step"] for k in ks], "%.2f"),
+        (", 256-bit FMA every %s ns" % spread(fma, "%.3f")) if fma else ""))
 f = [r for r in rows if r["kernel"] == "fit"][0]
 print("| fit, %d parameters, %d residuals incl. covariance | %.2f s | — | target < %.0f s |"
       % (f["free_parameters"], f["residuals"], f["seconds_per_fit"], f["target_seconds"]))
+print()
+print("DEM, one thread and one rank on the same CPU, by CPU: " + "; ".join(per_core) + ".")
 print()
 print("load while measuring:", sys.argv[2].strip())
 PY

@@ -15,7 +15,17 @@ jq -e '([.ns_per_particle_step_by_pass[]] | add) <= .ns_per_particle_step * 1.00
   > /dev/null || fail "bench dem: the passes take longer than the whole step"
 jq -e '.ns_per_particle_step_by_pass.law > 0 and .ns_per_particle_step_by_pass.pairs > 0' out \
   > /dev/null || fail "bench dem: law and pair passes timed"
+# The core probe: the CPUs the bench may run on, the one it ended on, what that core delivered
+# (the side-by-side script pins mpdem and LAMMPS to the same CPU and reports it).
+jq -e '.core.scalar_add_ns > 0 and .core.cpu >= 0 and (.core.allowed_cpus | length) > 0' out \
+  > /dev/null || fail "bench dem: core probe"
 expect_exit 2 "$MPDEM" bench dem --grains 0
+expect_exit 0 taskset -c 0 "$MPDEM" bench dem --grains 500 --steps 2 --json
+expect_eq '"0"' "$(jq .core.allowed_cpus out)" "core.allowed_cpus when pinned to CPU 0"
+expect_eq 0 "$(jq .core.cpu out)" "core.cpu when pinned to CPU 0"
+run_bench="$(dirname "$0")/../validate/lammps/run_bench.sh"
+expect_exit 2 bash "$run_bench" "$MPDEM" 500 2 first
+contains "$WORK/err" "CPU must be a CPU number, got 'first'"
 # The side-by-side script's round count (make bench BENCH_ARGS="--rounds N") is checked first.
 side_by_side="$(dirname "$0")/../bench/side_by_side.sh"
 for bad in 0 -1 two; do

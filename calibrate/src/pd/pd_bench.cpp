@@ -52,6 +52,7 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
     y[3 * i + 2] += 1e-3 * grain.position_m[3 * i + 2];
   }
   double checksum = 0.0;
+  const engine::CoreProbe core = engine::ProbeCore();  // what this core delivers now
   const double ns = engine::MeasureNanosecondsPerCall(
       "pd_force", [&] {
         for (int s = 0; s < steps; ++s) kernel.ComputeForce(y, force, threads);
@@ -66,6 +67,7 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
                          {"ns_per_node_step", per_node},
                          {"peak_rss_bytes", engine::PeakRssBytes()},
                          {"threads", threads},
+                         {"core", core.ToJson()},
                          {"node_set", node_set},
                          {"influence", influence},
                          {"plastic", yield_stress_Pa > 0},

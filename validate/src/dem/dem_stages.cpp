@@ -589,6 +589,7 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
   dem::System system(options, dem::LawSetup{}, b.walls, std::move(b.x_m), std::move(b.y_m), std::move(b.z_m),
                      std::move(b.radius_m));
   system.Step(threads);  // warm-up: lists built, pages touched
+  const engine::CoreProbe core = engine::ProbeCore();  // what this core delivers now
   const dem::PassSeconds before = system.pass_seconds();
   const auto start = std::chrono::steady_clock::now();
   for (int s = 0; s < steps; ++s) system.Step(threads);
@@ -616,6 +617,7 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
            {"array_bytes_per_grain", static_cast<double>(system.MemoryBytes()) / grains},
            {"neighbour_rebuilds", system.rebuilds() - 1},
            {"pow_backend", dem::VectorPowBackend()},
+           {"core", core.ToJson()},
            {"die_radius_m", b.walls.cylinder_radius_m},
            {"ram_z_m", b.walls.ram_z_m}};
     out << j.dump() << "\n";

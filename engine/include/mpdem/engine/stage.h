@@ -149,4 +149,16 @@ double MeasureNanosecondsPerCall(const std::string& name, const std::function<vo
 // Peak resident set size of this process (bytes), from getrusage.
 std::int64_t PeakRssBytes();
 
+// What the core a bench runs on delivers now (engine/src/core_probe.cpp says why: a shared
+// VM's cores differ by the load of their hardware siblings). The bench commands report it
+// beside their timings.
+struct CoreProbe {
+  int cpu = -1;              // the CPU the probe ended on (sched_getcpu)
+  std::string allowed_cpus;  // the process's affinity, e.g. "0" when pinned, "0-1" when not
+  double scalar_add_ns = 0;  // per dependent scalar addition (latency)
+  double vector_fma_ns = 0;  // per 256-bit FMA, 8 independent chains (throughput); 0: no AVX2/FMA
+  Json ToJson() const;       // vector_fma_ns null when not measured
+};
+CoreProbe ProbeCore();
+
 }  // namespace mpdem::engine
