@@ -242,6 +242,73 @@ TEST(DemKernel, VectorPowVariantsGiveTheSameBits) {
   }
 }
 
+// Pass 3's pair sums: per grain, the pairs where it is the upper grain (-F, +arm, +k), then the
+// lower (+F, +arm, +k), in list order and on top of the starting force; the same bits in every
+// variant (the AVX2 form adds 256-bit lanes). Signed zeros and mixed magnitudes make a
+// reordered or sign-fused sum show.
+TEST(DemKernel, PairSumsFollowTheListsAndGiveTheSameBitsInEveryVariant) {
+  Random rng(77);
+  const int grains = 300;
+  std::vector<std::uint32_t> pair_offsets{0}, upper_of_pair;
+  for (int i = 0; i < grains; ++i) {
+    const int n = static_cast<int>(rng.Uniform(0, 6.99));
+    for (int j = 0; j < n; ++j)
+      upper_of_pair.push_back(static_cast<std::uint32_t>(
+          std::min<double>(grains - 1, i + 1 + std::floor(rng.Uniform(0, 40)))));
+    pair_offsets.push_back(static_cast<std::uint32_t>(upper_of_pair.size()));
+  }
+  const std::size_t pairs = upper_of_pair.size();
+  // upper lists: the pairs (a, c) of grain c, a ascending (pairs are in lower-grain order).
+  std::vector<std::vector<std::uint32_t>> by_upper(grains);
+  for (int a = 0; a < grains; ++a)
+    for (std::uint32_t k = pair_offsets[a]; k < pair_offsets[a + 1]; ++k)
+      if (upper_of_pair[k] > static_cast<std::uint32_t>(a)) by_upper[upper_of_pair[k]].push_back(k);
+  std::vector<std::uint32_t> upper_offsets{0}, upper_pair;
+  for (int c = 0; c < grains; ++c) {
+    upper_pair.insert(upper_pair.end(), by_upper[c].begin(), by_upper[c].end());
+    upper_offsets.push_back(static_cast<std::uint32_t>(upper_pair.size()));
+  }
+  std::vector<double> slot(4 * pairs);
+  std::vector<float> tx(pairs), ty(pairs), tz(pairs);
+  for (std::size_t k = 0; k < pairs; ++k) {
+    for (int q = 0; q < 4; ++q)
+      slot[4 * k + q] = k % 9 == 0 ? (q % 2 ? -0.0 : 0.0) : rng.Uniform(-1, 1) * std::pow(10.0, rng.Uniform(-8, 3));
+    tx[k] = static_cast<float>(rng.Uniform(-1, 1));
+    ty[k] = k % 5 == 0 ? -0.0f : static_cast<float>(rng.Uniform(-1e-3, 1e-3));
+    tz[k] = static_cast<float>(rng.Uniform(-1e3, 1e3));
+  }
+  const int i_begin = 17, i_end = 281;  // a block that is not the whole range
+  std::vector<double> start(7 * (i_end - i_begin));
+  for (std::size_t e = 0; e < start.size(); ++e)
+    start[e] = e % 7 == 2 ? -rng.Uniform(0, 1e-4) : (e % 3 ? 0.0 : -0.0);
+  // Reference: written out here, one pair at a time in the contract's order.
+  std::vector<double> expected = start;
+  for (int c = i_begin; c < i_end; ++c) {
+    double* e = &expected[7 * (c - i_begin)];
+    for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
+      const std::uint32_t k = upper_pair[u];
+      for (int q = 0; q < 3; ++q) e[q] = e[q] - slot[4 * k + q];
+      e[3] = e[3] + tx[k], e[4] = e[4] + ty[k], e[5] = e[5] + tz[k];
+      e[6] = e[6] + slot[4 * k + 3];
+    }
+    for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
+      for (int q = 0; q < 3; ++q) e[q] = e[q] + slot[4 * k + q];
+      e[3] = e[3] + tx[k], e[4] = e[4] + ty[k], e[5] = e[5] + tz[k];
+      e[6] = e[6] + slot[4 * k + 3];
+    }
+  }
+  EXPECT_GT(upper_pair.size(), 500u);
+  for (int variant = 0; variant < detail::AvailablePairVariants(); ++variant) {
+    std::vector<double> sums = start;
+    detail::PairSumsVariant(variant, slot.data(), tx.data(), ty.data(), tz.data(),
+                            upper_offsets.data(), upper_pair.data(), pair_offsets.data(), i_begin,
+                            i_end, sums.data());
+    ASSERT_EQ(sums.size(), expected.size());
+    EXPECT_EQ(std::memcmp(sums.data(), expected.data(), sums.size() * sizeof(double)), 0)
+        << "variant " << variant;
+  }
+}
+
 // The vectorised pair passes give the same bits in every compiled variant (baseline x86-64,
 // AVX2, AVX-512) that this CPU can run: no FMA contraction, no cross-lane sums. Random pairs
 // cover contact, near miss, unloading, sliding, sticking and a fresh (zero) spring.

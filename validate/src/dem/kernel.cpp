@@ -584,41 +584,22 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
       std::array<double, 3> loads{0.0, 0.0, 0.0};
       const int i_begin = b * kBlock, i_end = std::min(n, (b + 1) * kBlock);
       contacts.Clear();
+      // Weight m g along -z (the unscaled mass: the scaled one is 1 / inv_mass). Without
+      // gravity the signed zero the division gives, without a division per grain.
       for (int c = i_begin; c < i_end; ++c) {
         double* sum = &sums[7 * static_cast<std::size_t>(c - i_begin)];
-        // Weight m g along -z (the unscaled mass: the scaled one is 1 / inv_mass). Without
-        // gravity the signed zero the division gives, without a division per grain.
-        double fx = 0.0, fy = 0.0,
-               fz = has_gravity ? -gravity / (Motion(c)[kInvMass] * mass_scaling) : -gravity * 0.0;
-        double gx = 0.0, gy = 0.0, gz = 0.0, k_sum = 0.0;
-        // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair
-        // (c, j), c < j: c gets F and r_c n x F (pass 2 stored n x F). Pairs without force
-        // hold zeros (pass 2), so every pair is summed without a test (skipping them by a test
-        // of slot[3] cost 8 of this pass's 36 ns per grain, though nearly every listed pair of
-        // the benchmark is a contact).
-        for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
-          const std::uint32_t k = upper_pair[u];
-          const double* slot = slots + 4 * k;
-          fx -= slot[0];
-          fy -= slot[1];
-          fz -= slot[2];
-          gx += torque_x[k];
-          gy += torque_y[k];
-          gz += torque_z[k];
-          k_sum += slot[3];
-        }
-        for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
-          const double* slot = slots + 4 * k;
-          fx += slot[0];
-          fy += slot[1];
-          fz += slot[2];
-          gx += torque_x[k];
-          gy += torque_y[k];
-          gz += torque_z[k];
-          k_sum += slot[3];
-        }
-        sum[0] = fx, sum[1] = fy, sum[2] = fz, sum[3] = gx, sum[4] = gy, sum[5] = gz;
-        sum[6] = k_sum;
+        sum[0] = sum[1] = 0.0;
+        sum[2] = has_gravity ? -gravity / (Motion(c)[kInvMass] * mass_scaling) : -gravity * 0.0;
+        sum[3] = sum[4] = sum[5] = sum[6] = 0.0;
+      }
+      // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair
+      // (c, j), c < j: c gets F and r_c n x F (pass 2 stored n x F). Pairs without force
+      // hold zeros (pass 2), so every pair is summed without a test (skipping them by a test
+      // of slot[3] cost 8 of this pass's 36 ns per grain, though nearly every listed pair of
+      // the benchmark is a contact). pair_forces.cpp sums in 256-bit lanes where it can.
+      detail::PairSums(slots, torque_x, torque_y, torque_z, upper_offsets, upper_pair,
+                       pair_offsets, i_begin, i_end, sums.data());
+      for (int c = i_begin; c < i_end; ++c) {
         // Walls: a mirror grain pushing with F_ai + Hertz (DESIGN section 4). A wall out of
         // reach (eps <= 0 and eps + beta theta <= 0, so eps_eff <= eps gives no force either)
         // only clears its spring. Most grains are far from every wall: the shortcut (no sqrt,

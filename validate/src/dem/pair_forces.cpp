@@ -404,12 +404,92 @@ __attribute__((target("avx512f"))) void PairForcesAvx512(
     const PairSlots& slots){MPDEM_PAIR_FORCES_BODY(true)}
 #endif
 
+using PairSumsFn = void (*)(const double*, const float*, const float*, const float*,
+                            const std::uint32_t*, const std::uint32_t*, const std::uint32_t*, int,
+                            int, double*);
+
+// Pass 3's pair sums (pair_forces.h), one pair at a time per grain: scalar here, four lanes
+// (F_x, F_y, F_z, k) and (arm x, y, z, -) of 256 bits in the AVX2 form, each lane the same
+// additions in the same order, so both give the same bits. Subtracting the upper pairs' F is
+// adding it with its sign flipped (exact), and k is added in both lists.
+void PairSumsBaseline(const double* slot, const float* torque_x, const float* torque_y,
+                      const float* torque_z, const std::uint32_t* upper_offsets,
+                      const std::uint32_t* upper_pair, const std::uint32_t* pair_offsets,
+                      int i_begin, int i_end, double* sums) {
+  for (int c = i_begin; c < i_end; ++c) {
+    double* sum = sums + 7 * static_cast<std::size_t>(c - i_begin);
+    double fx = sum[0], fy = sum[1], fz = sum[2], gx = sum[3], gy = sum[4], gz = sum[5],
+           k_sum = sum[6];
+    for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
+      const std::uint32_t k = upper_pair[u];
+      const double* s = slot + 4 * static_cast<std::size_t>(k);
+      fx -= s[0], fy -= s[1], fz -= s[2];
+      gx += torque_x[k], gy += torque_y[k], gz += torque_z[k];
+      k_sum += s[3];
+    }
+    for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
+      const double* s = slot + 4 * static_cast<std::size_t>(k);
+      fx += s[0], fy += s[1], fz += s[2];
+      gx += torque_x[k], gy += torque_y[k], gz += torque_z[k];
+      k_sum += s[3];
+    }
+    sum[0] = fx, sum[1] = fy, sum[2] = fz, sum[3] = gx, sum[4] = gy, sum[5] = gz, sum[6] = k_sum;
+  }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+// The torque arm n x F of pair k as doubles (lanes x, y, z, 0); float -> double is exact.
+__attribute__((target("avx2"), always_inline)) inline __m256d TorqueArm4(const float* torque_x,
+                                                                        const float* torque_y,
+                                                                        const float* torque_z,
+                                                                        std::uint32_t k) {
+  return _mm256_cvtps_pd(_mm_set_ps(0.0f, torque_z[k], torque_y[k], torque_x[k]));
+}
+
+__attribute__((target("avx2"))) void PairSumsAvx2(const double* slot, const float* torque_x,
+                                                  const float* torque_y, const float* torque_z,
+                                                  const std::uint32_t* upper_offsets,
+                                                  const std::uint32_t* upper_pair,
+                                                  const std::uint32_t* pair_offsets, int i_begin,
+                                                  int i_end, double* sums) {
+  const __m256d flip_force = _mm256_set_pd(0.0, -0.0, -0.0, -0.0);  // lanes x, y, z; not k
+  for (int c = i_begin; c < i_end; ++c) {
+    double* sum = sums + 7 * static_cast<std::size_t>(c - i_begin);
+    __m256d f = _mm256_set_pd(sum[6], sum[2], sum[1], sum[0]);    // F_x, F_y, F_z, k
+    __m256d g = _mm256_set_pd(0.0, sum[5], sum[4], sum[3]);       // arm x, y, z, unused
+    for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
+      const std::uint32_t k = upper_pair[u];
+      const __m256d s = _mm256_loadu_pd(slot + 4 * static_cast<std::size_t>(k));
+      f = _mm256_add_pd(f, _mm256_xor_pd(s, flip_force));
+      g = _mm256_add_pd(g, TorqueArm4(torque_x, torque_y, torque_z, k));
+    }
+    for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
+      f = _mm256_add_pd(f, _mm256_loadu_pd(slot + 4 * static_cast<std::size_t>(k)));
+      g = _mm256_add_pd(g, TorqueArm4(torque_x, torque_y, torque_z, k));
+    }
+    alignas(32) double fv[4], gv[4];
+    _mm256_store_pd(fv, f);
+    _mm256_store_pd(gv, g);
+    sum[0] = fv[0], sum[1] = fv[1], sum[2] = fv[2], sum[6] = fv[3];
+    sum[3] = gv[0], sum[4] = gv[1], sum[5] = gv[2];
+  }
+}
+#endif
+
+// AVX-512 machines run the AVX2 form: four lanes are all a grain's sums hold.
+#if defined(__x86_64__) && defined(__GNUC__)
+const PairSumsFn kSumsClones[3] = {PairSumsBaseline, PairSumsAvx2, PairSumsAvx2};
+#else
+const PairSumsFn kSumsClones[3] = {PairSumsBaseline, PairSumsBaseline, PairSumsBaseline};
+#endif
+
 const PairStrainsFn kStrainsClones[3] = MPDEM_SIMD_CLONES(PairStrains);
 const PairForcesFn kForcesClones[3] = MPDEM_SIMD_CLONES(PairForces);
 
 const int kBestVariant = static_cast<int>(CpuSimdLevel());
 const PairStrainsFn kPairStrains = kStrainsClones[kBestVariant];
 const PairForcesFn kPairForces = kForcesClones[kBestVariant];
+const PairSumsFn kPairSums = kSumsClones[kBestVariant];
 
 }  // namespace
 
@@ -441,6 +521,23 @@ void PairForces(const PairConstants& constants, const PairGrains& grains,
                 const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
                 std::uint32_t end, const PairSlots& slots) {
   kPairForces(constants, grains, lower, upper, begin, end, slots);
+}
+
+void PairSumsVariant(int variant, const double* slot, const float* torque_x,
+                     const float* torque_y, const float* torque_z,
+                     const std::uint32_t* upper_offsets, const std::uint32_t* upper_pair,
+                     const std::uint32_t* pair_offsets, int i_begin, int i_end, double* sums) {
+  MPDEM_ASSERT(variant >= 0 && variant < 3, "pair kernel variant out of range");
+  kSumsClones[variant](slot, torque_x, torque_y, torque_z, upper_offsets, upper_pair,
+                       pair_offsets, i_begin, i_end, sums);
+}
+
+void PairSums(const double* slot, const float* torque_x, const float* torque_y,
+              const float* torque_z, const std::uint32_t* upper_offsets,
+              const std::uint32_t* upper_pair, const std::uint32_t* pair_offsets, int i_begin,
+              int i_end, double* sums) {
+  kPairSums(slot, torque_x, torque_y, torque_z, upper_offsets, upper_pair, pair_offsets, i_begin,
+            i_end, sums);
 }
 
 }  // namespace mpdem::validate::dem::detail

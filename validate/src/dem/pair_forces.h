@@ -55,6 +55,18 @@ void PairForces(const PairConstants& constants, const PairGrains& grains,
                 const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
                 std::uint32_t end, const PairSlots& slots);
 
+// Pass 3's pair sums for grains [i_begin, i_end): for grain c, sum = sums + 7 (c - i_begin)
+// holds on entry its starting force (the weight) and receives (F_x, F_y, F_z, torque arm sum
+// x, y, z, stiffness sum): over the pairs where c is the upper grain (-F, +n x F, +k; list
+// upper_pair[upper_offsets[c] .. upper_offsets[c+1]), lower grains ascending), then those where
+// it is the lower one (+F, +n x F, +k; pairs pair_offsets[c] .. pair_offsets[c+1]), added one
+// pair at a time in that order (the order of law::ComputeGrainState's contacts). The torque arm
+// sum is multiplied by the grain's radius by the caller.
+void PairSums(const double* slot, const float* torque_x, const float* torque_y,
+              const float* torque_z, const std::uint32_t* upper_offsets,
+              const std::uint32_t* upper_pair, const std::uint32_t* pair_offsets, int i_begin,
+              int i_end, double* sums);
+
 // For tests: the same passes through one compiled variant (0 baseline x86-64, 1 AVX2,
 // 2 AVX-512; variants this CPU cannot run are skipped by AvailablePairVariants). The
 // dispatching functions above use the widest available one.
@@ -65,5 +77,9 @@ double PairStrainsVariant(int variant, const PairGrains& grains, double unloadin
 void PairForcesVariant(int variant, const PairConstants& constants, const PairGrains& grains,
                        const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
                        std::uint32_t end, const PairSlots& slots);
+void PairSumsVariant(int variant, const double* slot, const float* torque_x,
+                     const float* torque_y, const float* torque_z,
+                     const std::uint32_t* upper_offsets, const std::uint32_t* upper_pair,
+                     const std::uint32_t* pair_offsets, int i_begin, int i_end, double* sums);
 
 }  // namespace mpdem::validate::dem::detail
