@@ -51,9 +51,12 @@ ncpu=$(nproc)
 # PD: one thread and one rank on CPU 0, two bound one per core (as the DEM rounds).
 for t in 1 2; do
   if [ "$t" = 1 ]; then pin=(taskset -c 0); else pin=(env OMP_PLACES=cores OMP_PROC_BIND=spread); fi
+  # Into a file, processed after the run: nothing else may run beside a measurement (python3
+  # behind a pyenv shim takes ~0.4 s of CPU to start, which slowed two-thread runs by ~60%).
   "${pin[@]}" "$exe" bench pd --node-set cubic --nodes-across 20 --steps "$pd_steps" --threads "$t" --json \
-    | python3 -c 'import json,sys; d=json.load(sys.stdin); d["kernel"]="pd"; print(json.dumps(d))' \
-    >> "$work/raw.jsonl"
+    > "$work/pd_$t.json"
+  python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); d["kernel"]="pd"; print(json.dumps(d))' \
+    "$work/pd_$t.json" >> "$work/raw.jsonl"
 done
 for np in 1 2; do
   if [ "$np" = 1 ]; then launch=(taskset -c 0 "${mpirun_root[@]}" --bind-to none -np 1)
@@ -75,18 +78,19 @@ done
 for round in $(seq 1 "$rounds"); do
   cpu=$(( (round - 1) % ncpu ))
   bash "$here/validate/lammps/run_bench.sh" "$exe" "$dem_grains" "$dem_steps" "$cpu" \
-    | python3 -c 'import json,sys
-for line in sys.stdin:
+    > "$work/dem_$round.jsonl"
+  python3 -c 'import json,sys
+for line in open(sys.argv[3]):
     line=line.strip()
     if line.startswith("{"):
         d=json.loads(line); d["kernel"]="dem"; d["round"]=int(sys.argv[1]); d["round_cpu"]=int(sys.argv[2]); print(json.dumps(d))' \
-      "$round" "$cpu" >> "$work/raw.jsonl"
+    "$round" "$cpu" "$work/dem_$round.jsonl" >> "$work/raw.jsonl"
 done
 
 # --- fit --------------------------------------------------------------------------------------
-"$exe" bench fit --json \
-  | python3 -c 'import json,sys; d=json.load(sys.stdin); d["kernel"]="fit"; print(json.dumps(d))' \
-  >> "$work/raw.jsonl"
+"$exe" bench fit --json > "$work/fit.json"
+python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); d["kernel"]="fit"; print(json.dumps(d))' \
+  "$work/fit.json" >> "$work/raw.jsonl"
 
 [ -z "$json_out" ] || cp "$work/raw.jsonl" "$json_out"
 
