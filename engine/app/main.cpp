@@ -5,6 +5,7 @@
 #include "mpdem/validate/register.h"
 
 int main(int argc, char** argv) {
+  mpdem::engine::UseHugePageHeap();  // before anything large is allocated
   mpdem::engine::Registry registry;
   mpdem::engine::BenchRegistry benches;
   mpdem::engine::RegisterEngineStages(registry, benches);

@@ -19,6 +19,10 @@ jq -e '.ns_per_particle_step_by_pass.law > 0 and .ns_per_particle_step_by_pass.p
 # (the side-by-side script pins mpdem and LAMMPS to the same CPU and reports it).
 jq -e '.core.scalar_add_ns > 0 and .core.cpu >= 0 and (.core.allowed_cpus | length) > 0' out \
   > /dev/null || fail "bench dem: core probe"
+# The heap in transparent huge pages (engine UseHugePageHeap) unless MPDEM_HUGE_PAGES=0.
+jq -e '.huge_page_heap | type == "boolean"' out > /dev/null || fail "bench dem: huge_page_heap"
+expect_exit 0 env MPDEM_HUGE_PAGES=0 "$MPDEM" bench dem --grains 500 --steps 2 --json
+expect_eq false "$(jq .huge_page_heap out)" "huge_page_heap with MPDEM_HUGE_PAGES=0"
 expect_exit 2 "$MPDEM" bench dem --grains 0
 expect_exit 0 taskset -c 0 "$MPDEM" bench dem --grains 500 --steps 2 --json
 expect_eq '"0"' "$(jq .core.allowed_cpus out)" "core.allowed_cpus when pinned to CPU 0"

@@ -68,6 +68,7 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
                          {"peak_rss_bytes", engine::PeakRssBytes()},
                          {"threads", threads},
                          {"core", core.ToJson()},
+                         {"huge_page_heap", engine::HugePageHeapInUse()},
                          {"node_set", node_set},
                          {"influence", influence},
                          {"plastic", yield_stress_Pa > 0},

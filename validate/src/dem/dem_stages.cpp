@@ -618,6 +618,7 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
            {"neighbour_rebuilds", system.rebuilds() - 1},
            {"pow_backend", dem::VectorPowBackend()},
            {"core", core.ToJson()},
+           {"huge_page_heap", engine::HugePageHeapInUse()},
            {"die_radius_m", b.walls.cylinder_radius_m},
            {"ram_z_m", b.walls.ram_z_m}};
     out << j.dump() << "\n";

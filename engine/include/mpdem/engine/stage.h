@@ -161,4 +161,11 @@ struct CoreProbe {
 };
 CoreProbe ProbeCore();
 
+// Called first in main(): the heap grows in large steps marked for transparent huge pages
+// (engine/src/huge_page_heap.cpp says why and how). MPDEM_HUGE_PAGES=0 leaves malloc as it is.
+// Returns whether a region was marked; HugePageHeapInUse() reports it afterwards (the bench
+// commands print it).
+bool UseHugePageHeap();
+bool HugePageHeapInUse();
+
 }  // namespace mpdem::engine
