@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <sstream>
@@ -379,6 +380,9 @@ void System::Pass1(int threads) {
 #pragma omp parallel num_threads(threads) reduction(max : max_theta, max_strain)
   {
     std::vector<double> strain, eta, eta_p, force;
+    // -inf rows to copy over `strain` before each fill: libc's memcpy stores 64 bytes at a time
+    // where the baseline std::fill stored 16 (the fill was a tenth of this pass's own time).
+    std::vector<double> unused_rows;
     std::vector<std::uint32_t> dest;  // slot entry of each contact (walls: none)
     std::array<int, kLanes> contacts{};
     std::array<double, kLanes> radius{}, theta{}, tau{}, sum_eta_p{}, pressure{};
@@ -396,6 +400,7 @@ void System::Pass1(int threads) {
       const std::size_t entries = static_cast<std::size_t>(rows) * kLanes;
       if (strain.size() < entries) {
         for (auto* v : {&strain, &eta, &eta_p, &force}) v->resize(entries);
+        unused_rows.assign(entries, kUnused);
         dest.resize(entries);
       }
       for (int q = 0; q < kLanes; ++q) radius[q] = q < used ? Position(i_begin + q)[kRadius] : 1.0;
@@ -404,7 +409,7 @@ void System::Pass1(int threads) {
       // strain: exact as long as beta theta < 1 (then eta = eps_eff + beta theta < 0, and
       // eps_eff <= eps); otherwise the chunk is evaluated again with every wall.
       auto evaluate = [&](bool shortcuts) {
-        std::fill(strain.begin(), strain.begin() + static_cast<std::ptrdiff_t>(entries), kUnused);
+        std::memcpy(strain.data(), unused_rows.data(), entries * sizeof(double));
         bool skipped_any = false;
         std::array<bool, kLanes> skipped{};
         // Local pointers: the stores below would otherwise make GCC reload the members.
