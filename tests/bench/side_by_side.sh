@@ -41,7 +41,24 @@ command -v mpirun > /dev/null || { echo "side_by_side.sh: 'mpirun' is missing: a
 here=$(cd "$(dirname "$0")/.." && pwd)   # tests/
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-mpirun_root=(mpirun --allow-run-as-root --oversubscribe)
+source "$here/bench/pinning.sh"  # on_cores, mpirun_on_cores
+
+# tag FILE KEY=VALUE...: FILE's JSON (one document, or one per line) into raw.jsonl with the
+# keys added (numbers as numbers). Run after a measurement, never beside it: python3 behind a pyenv shim takes ~0.4 s
+# of CPU to start, which slowed the run beside it by ~25% (two-thread runs by ~60%).
+tag() {
+  python3 - "$@" >> "$work/raw.jsonl" <<'PY'
+import json, sys
+extra = {k: (int(v) if v.isdigit() else v) for k, v in (a.split("=", 1) for a in sys.argv[2:])}
+text = open(sys.argv[1]).read()
+try:
+    docs = [json.loads(text)]
+except json.JSONDecodeError:
+    docs = [json.loads(l) for l in text.splitlines() if l.strip().startswith("{")]
+for d in docs:
+    d.update(extra); print(json.dumps(d))
+PY
+}
 
 if [ "$quick" = 1 ]; then pd_steps=3; lmp_steps=40; dem_grains=2000; dem_steps=40; : "${rounds:=1}"
 else pd_steps=10; lmp_steps=200; dem_grains=10000; dem_steps=200; : "${rounds:=6}"; fi
@@ -50,18 +67,12 @@ else pd_steps=10; lmp_steps=200; dem_grains=10000; dem_steps=200; : "${rounds:=6
 ncpu=$(nproc)
 # PD: one thread and one rank on CPU 0, two bound one per core (as the DEM rounds).
 for t in 1 2; do
-  if [ "$t" = 1 ]; then pin=(taskset -c 0); else pin=(env OMP_PLACES=cores OMP_PROC_BIND=spread); fi
-  # Into a file, processed after the run: nothing else may run beside a measurement (python3
-  # behind a pyenv shim takes ~0.4 s of CPU to start, which slowed two-thread runs by ~60%).
-  "${pin[@]}" "$exe" bench pd --node-set cubic --nodes-across 20 --steps "$pd_steps" --threads "$t" --json \
-    > "$work/pd_$t.json"
-  python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); d["kernel"]="pd"; print(json.dumps(d))' \
-    "$work/pd_$t.json" >> "$work/raw.jsonl"
+  on_cores "$t" 0 "$exe" bench pd --node-set cubic --nodes-across 20 --steps "$pd_steps" \
+    --threads "$t" --json > "$work/pd_$t.json"
+  tag "$work/pd_$t.json" kernel=pd
 done
 for np in 1 2; do
-  if [ "$np" = 1 ]; then launch=(taskset -c 0 "${mpirun_root[@]}" --bind-to none -np 1)
-  else launch=("${mpirun_root[@]}" -np 2); fi
-  (cd "$work" && "${launch[@]}" lmp -in "$here/calibrate/pd/lammps/in.peri_lps_sphere" \
+  (cd "$work" && mpirun_on_cores "$np" 0 lmp -in "$here/calibrate/pd/lammps/in.peri_lps_sphere" \
      -var steps "$lmp_steps" -log "pd_lmp_$np.log" -screen none)
   python3 - "$work/pd_lmp_$np.log" "$lmp_steps" "$np" >> "$work/raw.jsonl" <<'PY'
 import json, re, sys
@@ -79,18 +90,12 @@ for round in $(seq 1 "$rounds"); do
   cpu=$(( (round - 1) % ncpu ))
   bash "$here/validate/lammps/run_bench.sh" "$exe" "$dem_grains" "$dem_steps" "$cpu" \
     > "$work/dem_$round.jsonl"
-  python3 -c 'import json,sys
-for line in open(sys.argv[3]):
-    line=line.strip()
-    if line.startswith("{"):
-        d=json.loads(line); d["kernel"]="dem"; d["round"]=int(sys.argv[1]); d["round_cpu"]=int(sys.argv[2]); print(json.dumps(d))' \
-    "$round" "$cpu" "$work/dem_$round.jsonl" >> "$work/raw.jsonl"
+  tag "$work/dem_$round.jsonl" kernel=dem round="$round" round_cpu="$cpu"
 done
 
 # --- fit --------------------------------------------------------------------------------------
 "$exe" bench fit --json > "$work/fit.json"
-python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); d["kernel"]="fit"; print(json.dumps(d))' \
-  "$work/fit.json" >> "$work/raw.jsonl"
+tag "$work/fit.json" kernel=fit
 
 [ -z "$json_out" ] || cp "$work/raw.jsonl" "$json_out"
 
@@ -119,10 +124,13 @@ def spread(values, fmt):
     v = sorted(values)
     med = statistics.median(v)
     return fmt % med if len(v) == 1 else (fmt + " (%s–%s)") % (med, fmt % v[0], fmt % v[-1])
-for n in (1, 2):
+def dem_rounds(n):
+    # mpdem's and LAMMPS's DEM measurements at n threads / ranks, by round
     dem = [r for r in rows if r["kernel"] == "dem"]
-    ours = {r["round"]: r for r in dem if "peer" not in r and r.get("threads") == n}
-    peer = {r["round"]: r for r in dem if "peer" in r and r["ranks"] == n}
+    return ({r["round"]: r for r in dem if "peer" not in r and r.get("threads") == n},
+            {r["round"]: r for r in dem if "peer" in r and r["ranks"] == n})
+for n in (1, 2):
+    ours, peer = dem_rounds(n)
     rounds = sorted(set(ours) & set(peer))
     if not rounds:
         raise SystemExit("side_by_side.sh: missing DEM measurement at %d thread(s) / rank(s)" % n)
@@ -136,9 +144,7 @@ for n in (1, 2):
              (", %.0f B/grain" % (mem * 1e6 * n / l["grains"])) if mem else "",
              spread(ratios, "%.2f")))
 # One thread per core: the rounds on each CPU, the ratio there and what the core delivered.
-dem = [r for r in rows if r["kernel"] == "dem"]
-ours1 = {r["round"]: r for r in dem if "peer" not in r and r.get("threads") == 1}
-peer1 = {r["round"]: r for r in dem if "peer" in r and r["ranks"] == 1}
+ours1, peer1 = dem_rounds(1)
 per_core = []
 for cpu in sorted({r["round_cpu"] for r in ours1.values()}):
     ks = [k for k in sorted(set(ours1) & set(peer1)) if ours1[k]["round_cpu"] == cpu]

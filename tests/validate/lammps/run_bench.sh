@@ -3,28 +3,23 @@
 # Usage: tests/validate/lammps/run_bench.sh MPDEM_EXE GRAINS STEPS [CPU]
 # Prints one JSON line per run: mpdem at 1 and 2 threads, LAMMPS at 1 and 2 MPI ranks.
 #
-# Both codes run on the same cores: the one-thread run and the one-rank run on CPU (default 0,
-# the core `mpirun -np 1` binds its rank to), the two-thread run with its OpenMP threads bound
-# one per core (OMP_PLACES=cores, OMP_PROC_BIND=spread) as mpirun binds its two ranks. On a
-# shared VM the cores deliver different throughput (engine/src/core_probe.cpp), so an unpinned
-# run would compare whichever core the scheduler chose against the peer's core 0.
+# Both codes run on the same cores (tests/bench/pinning.sh): the one-thread run and the one-rank
+# run on CPU (default 0, the core `mpirun -np 1` binds its rank to), the two-thread run with its
+# OpenMP threads bound one per core as mpirun binds its two ranks. An unpinned run would compare
+# whichever core the scheduler chose against the peer's core 0.
 set -euo pipefail
 exe=${1:?mpdem executable}; grains=${2:-10000}; steps=${3:-200}; cpu=${4:-0}
 case "$cpu" in ''|*[!0-9]*) echo "run_bench.sh: CPU must be a CPU number, got '$cpu'" >&2; exit 2 ;; esac
-command -v taskset > /dev/null || { echo "run_bench.sh: 'taskset' is missing: apt-get install util-linux" >&2; exit 2; }
 here=$(cd "$(dirname "$0")" && pwd)
+source "$here/../../bench/pinning.sh"  # on_cores, mpirun_on_cores
 work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
-mpirun_root=(mpirun --allow-run-as-root --oversubscribe)
-taskset -c "$cpu" "$exe" bench dem --grains "$grains" --steps "$steps" --threads 1 --json \
+on_cores 1 "$cpu" "$exe" bench dem --grains "$grains" --steps "$steps" --threads 1 --json \
   --write-lammps "$work/bench.data" | tee "$work/mpdem_1.json"
-OMP_PLACES=cores OMP_PROC_BIND=spread "$exe" bench dem --grains "$grains" --steps "$steps" --threads 2 --json
+on_cores 2 "$cpu" "$exe" bench dem --grains "$grains" --steps "$steps" --threads 2 --json
 rdie=$(python3 -c "import json;print(json.load(open('$work/mpdem_1.json'))['die_radius_m'])")
 ztop=$(python3 -c "import json;print(json.load(open('$work/mpdem_1.json'))['ram_z_m'])")
 for np in 1 2; do
-  # One rank: on CPU, by the affinity mpirun and lmp inherit; two ranks: mpirun's own binding.
-  if [ "$np" = 1 ]; then launch=(taskset -c "$cpu" "${mpirun_root[@]}" --bind-to none -np 1)
-  else launch=("${mpirun_root[@]}" -np 2); fi
-  (cd "$work" && "${launch[@]}" lmp -in "$here/in.bench_hertz" \
+  (cd "$work" && mpirun_on_cores "$np" "$cpu" lmp -in "$here/in.bench_hertz" \
      -var data bench.data -var rdie "$rdie" -var ztop "$ztop" -var steps "$steps" -log "lmp_$np.log" \
      -screen none)
   python3 - "$work/lmp_$np.log" "$grains" "$steps" "$np" "$([ "$np" = 1 ] && echo "$cpu" || echo 0-1)" <<'PY'
