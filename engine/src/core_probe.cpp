@@ -1,9 +1,9 @@
 // ProbeCore (stage.h): what the core a bench runs on delivers at this moment.
 //
 // Why: on a shared VM the virtual CPUs sit on host cores whose hardware siblings carry other
-// guests' load. Measured on the 2-core development VM (2026-12-14): with the scalar latency
-// equal on both vCPUs (3.1 ns per dependent multiply-add), one delivered an AVX-512 FMA every
-// 0.55 ns and the other every 0.82-0.86 ns, and `mpdem bench dem` took 122-131 ns per
+// guests' load. Measured on the 2-core development VM (2026-12-14, by a separate
+// microbenchmark): with the scalar latency equal on both vCPUs, one delivered an AVX-512 FMA
+// every 0.55 ns and the other every 0.82-0.86 ns, and `mpdem bench dem` took 122-131 ns per
 // particle-step on the first against 161-166 on the second. Throughput-bound (vectorised) code
 // feels a busy sibling more than latency-bound code, so a kernel and its peer must be compared
 // on the same core, and the figures say which core and what it delivered.
@@ -103,12 +103,15 @@ CoreProbe ProbeCore() {
   probe.allowed_cpus = AllowedCpus();
   // Best of three short repeats (~10 ms each): the probe describes the core, not an interrupt.
   double scalar = 1e300, vector = 1e300;
+  bool fma = false;
+#if defined(__x86_64__) && defined(__GNUC__)
+  __builtin_cpu_init();
+  fma = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#endif
   for (int r = 0; r < 3; ++r) {
     scalar = std::min(scalar, ScalarAddNs());
 #if defined(__x86_64__) && defined(__GNUC__)
-    __builtin_cpu_init();
-    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
-      vector = std::min(vector, VectorFmaNs());
+    if (fma) vector = std::min(vector, VectorFmaNs());
 #endif
   }
   probe.scalar_add_ns = scalar;

@@ -1,10 +1,13 @@
 // UseHugePageHeap (stage.h): transparent huge pages for the heap the kernels' arrays live in.
 //
-// Why: the DEM and PD passes sweep a few MB of arrays per step (10^4 grains: ~5 MB), spread over
-// ~1200 4-KiB pages, more than the first-level TLB holds; on a VM each TLB miss walks two page
-// tables. Backed by 2-MiB pages, `mpdem bench dem` at 10^4 grains ran 2.6-3.6% faster
-// (2026-12-14, pinned paired runs, medians of 8), as with glibc's own
-// GLIBC_TUNABLES=glibc.malloc.hugetlb=1, which only takes effect from the environment at start.
+// Why: with glibc's defaults every block above the (dynamic) mmap threshold is mapped on
+// allocation and unmapped on free, so each DEM neighbour rebuild, which allocates its lists
+// anew, faulted in MBs of fresh 4-KiB pages (a fault costs microseconds on a VM). Keeping such
+// blocks in a heap that grows in large steps, backed by 2-MiB pages where the kernel has them,
+// took the rebuilds from 5.8 to 2.1 ns per particle-step and `mpdem bench dem` at 10^4 grains
+// 2.6-3.7% faster (2026-12-14, pinned paired runs, medians of 8; the passes themselves ~1%,
+// fewer TLB misses), about as much as glibc's own GLIBC_TUNABLES=glibc.malloc.hugetlb=1, which
+// only takes effect from the environment at start.
 //
 // How: the main heap grows by 64 MiB at a time (M_TOP_PAD) and takes blocks up to 32 MiB
 // (M_MMAP_THRESHOLD, its maximum) instead of mapping each one; the first growth happens here
@@ -25,18 +28,9 @@
 
 namespace mpdem::engine {
 namespace {
+
 bool marked_heap = false;
-bool MarkHeap();
-}  // namespace
 
-bool UseHugePageHeap() {
-  marked_heap = MarkHeap();
-  return marked_heap;
-}
-
-bool HugePageHeapInUse() { return marked_heap; }
-
-namespace {
 bool MarkHeap() {
 #if defined(__linux__) && defined(__GLIBC__)
   if (const char* off = std::getenv("MPDEM_HUGE_PAGES"); off && std::string(off) == "0")
@@ -58,6 +52,14 @@ bool MarkHeap() {
   return false;
 #endif
 }
+
 }  // namespace
+
+bool UseHugePageHeap() {
+  marked_heap = MarkHeap();
+  return marked_heap;
+}
+
+bool HugePageHeapInUse() { return marked_heap; }
 
 }  // namespace mpdem::engine

@@ -156,7 +156,7 @@ struct CoreProbe {
   int cpu = -1;              // the CPU the probe ended on (sched_getcpu)
   std::string allowed_cpus;  // the process's affinity, e.g. "0" when pinned, "0-1" when not
   double scalar_add_ns = 0;  // per dependent scalar addition (latency)
-  double vector_fma_ns = 0;  // per 256-bit FMA, 8 independent chains (throughput); 0: no AVX2/FMA
+  double vector_fma_ns = 0;  // per 256-bit FMA, 12 independent chains (throughput); 0: no AVX2/FMA
   Json ToJson() const;       // vector_fma_ns null when not measured
 };
 CoreProbe ProbeCore();
