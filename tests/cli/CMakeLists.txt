@@ -2,8 +2,10 @@
 # argument and works in a fresh temporary directory (see lib.sh).
 set(MPDEM_CLI_TESTS
   cached_rerun change_param kill_resume concurrent_runs verify_repair crash_timeout
-  user_errors lock_file inspect_export bench_engine bench_dem)
+  user_errors lock_file inspect_export bench_engine bench_dem simd_variants)
 foreach(name ${MPDEM_CLI_TESTS})
   add_test(NAME cli.${name} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${name}.sh $<TARGET_FILE:mpdem>)
   set_tests_properties(cli.${name} PROPERTIES TIMEOUT 120 LABELS cli)
 endforeach()
+# Two threads and two LAMMPS ranks (see tests/CMakeLists.txt).
+set_tests_properties(cli.bench_dem PROPERTIES PROCESSORS 2)

@@ -74,7 +74,7 @@ TEST(DieCompaction, SameDataAtOneAndTwoThreads) {
 
 TEST(DieCompaction, LoadingIsMonotoneAndUnloadingKeepsDensity) {
   auto kind = MakeDieCompactionStage();
-  auto run = RunStage(*kind, Resolve(*kind, SmallCompaction()), 2);
+  auto run = RunStage(*kind, Resolve(*kind, SmallCompaction()), 1);
   const Json& s = run->summary;
   EXPECT_GE(s["max_axial_stress_Pa"].get<double>(), 20e6);
   const auto& data = run->artifact.datasets();
@@ -124,7 +124,7 @@ TEST(DieCompaction, HalvingRamSpeedChangesTheCurveLittle) {
     co.ram_speed_m_per_s = speed;
     co.output_every = 20;
     co.snapshots = 0;
-    return dem::RunCompaction(system, co, 2);
+    return dem::RunCompaction(system, co, 1);
   };
   const auto fast = curve(0.4), slow = curve(0.2);
   double worst = 0.0;

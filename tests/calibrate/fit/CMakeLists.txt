@@ -26,4 +26,4 @@ set_tests_properties(fit.cli_import_fit PROPERTIES TIMEOUT 120)
 # PD sweep -> fit through the real CLI: the law fits elastic PD grains with R2 > 0.98 per case.
 add_test(NAME fit.pd_sweep_fit
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/pd_sweep_fit.sh $<TARGET_FILE:mpdem> ${MPDEM_SOURCE_DIR})
-set_tests_properties(fit.pd_sweep_fit PROPERTIES TIMEOUT 300)
+set_tests_properties(fit.pd_sweep_fit PROPERTIES TIMEOUT 300 PROCESSORS 2)  # two PD tasks at once

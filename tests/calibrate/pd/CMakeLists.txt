@@ -4,14 +4,16 @@
 add_executable(test_pd test_plates.cpp test_lps.cpp test_plate_confinement.cpp test_pd_stage.cpp)
 target_link_libraries(test_pd PRIVATE mpdem::calibrate GTest::gtest_main mpdem_warnings)
 target_include_directories(test_pd PRIVATE ${MPDEM_SOURCE_DIR}/calibrate/src)
-gtest_discover_tests(test_pd TEST_PREFIX "pd." DISCOVERY_TIMEOUT 60
+gtest_discover_tests(test_pd TEST_PREFIX "pd." TEST_FILTER "-*Threads*" DISCOVERY_TIMEOUT 60
                      PROPERTIES LABELS "pd")
+gtest_discover_tests(test_pd TEST_PREFIX "pd." TEST_FILTER "*Threads*" DISCOVERY_TIMEOUT 60
+                     PROPERTIES LABELS "pd" PROCESSORS 2)
 
 # Resolution study and full-size runs: `ctest -L slow`. Prints the table of data/pd/convergence.md.
 add_executable(test_pd_slow test_pd_slow.cpp)
 target_link_libraries(test_pd_slow PRIVATE mpdem::calibrate GTest::gtest_main mpdem_warnings)
 gtest_discover_tests(test_pd_slow TEST_PREFIX "pd_slow." DISCOVERY_TIMEOUT 60
-                     PROPERTIES LABELS "slow;pd" TIMEOUT 3600)
+                     PROPERTIES LABELS "slow;pd" TIMEOUT 3600 PROCESSORS 2)
 
 # CLI level: a tiny pd manifest through the mpdem executable.
 add_test(NAME pd.cli_tiny_manifest

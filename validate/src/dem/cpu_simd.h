@@ -1,25 +1,46 @@
 // The widest SIMD level this CPU runs, for the DEM kernel's per-ISA code (the clones of
 // pair_forces.cpp, grain_law.cpp and wall_forces.cpp, vector_pow.cpp's pow). Checked
 // once per process, never from the thread count, so every thread and every run on this machine
-// uses the same code.
+// uses the same code. The environment variable MPDEM_SIMD (baseline, avx2 or avx512) lowers
+// it, so that one machine can run every variant of the whole kernel (tests, CI machines
+// without AVX-512); a level the CPU cannot run, or another word, stops the process with exit 2.
 #pragma once
+
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
 
 namespace mpdem::validate::dem::detail {
 
 enum class SimdLevel { kBaseline = 0, kAvx2 = 1, kAvx512 = 2 };
 
 inline SimdLevel CpuSimdLevel() {
-#if defined(__x86_64__) && defined(__GNUC__)
   static const SimdLevel level = [] {
+    SimdLevel cpu = SimdLevel::kBaseline;
+#if defined(__x86_64__) && defined(__GNUC__)
     __builtin_cpu_init();
-    if (__builtin_cpu_supports("avx512f")) return SimdLevel::kAvx512;
-    if (__builtin_cpu_supports("avx2")) return SimdLevel::kAvx2;
-    return SimdLevel::kBaseline;
+    if (__builtin_cpu_supports("avx512f")) {
+      cpu = SimdLevel::kAvx512;
+    } else if (__builtin_cpu_supports("avx2")) {
+      cpu = SimdLevel::kAvx2;
+    }
+#endif
+    const char* wanted = std::getenv("MPDEM_SIMD");
+    if (wanted == nullptr || *wanted == '\0') return cpu;
+    const char* names[] = {"baseline", "avx2", "avx512"};
+    for (int v = 0; v < 3; ++v) {
+      if (std::strcmp(wanted, names[v]) != 0) continue;
+      if (v > static_cast<int>(cpu)) {
+        std::fprintf(stderr, "mpdem: MPDEM_SIMD=%s: this CPU runs at most %s\n", wanted,
+                     names[static_cast<int>(cpu)]);
+        std::exit(2);
+      }
+      return static_cast<SimdLevel>(v);
+    }
+    std::fprintf(stderr, "mpdem: MPDEM_SIMD=%s: expected baseline, avx2 or avx512\n", wanted);
+    std::exit(2);
   }();
   return level;
-#else
-  return SimdLevel::kBaseline;
-#endif
 }
 
 }  // namespace mpdem::validate::dem::detail
