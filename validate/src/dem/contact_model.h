@@ -45,16 +45,17 @@ __attribute__((always_inline)) inline double EffectiveStrain(double strain, floa
 
 // Normal stiffness estimate for the time step and the damping (dem.h): n F/(L eta') +
 // 1.5 F_H/(L eps'), eta' and eps' floored (with p < 1, dF/deta is unbounded at eta -> 0), S times
-// stiffer on the unloading branch (eps_eff < eps). length_m is R_a + R_c, or R for a wall.
+// stiffer on the unloading branch (`unloading`: eps_eff < eps). length_m is R_a + R_c, or R for a
+// wall.
 __attribute__((always_inline)) inline double NormalStiffness(double f_multi, double f_hertz,
                                                              double eta, double eps_eff,
-                                                             double eps, double length_m,
+                                                             bool unloading, double length_m,
                                                              double floor, double exponent,
                                                              double s) {
   const double eta_f = std::max(eta, floor), eps_f = std::max(eps_eff, floor);
   const double k_virgin =
       (exponent * f_multi * eps_f + 1.5 * f_hertz * eta_f) / (length_m * eta_f * eps_f);
-  return eps_eff < eps ? s * k_virgin : k_virgin;
+  return unloading ? s * k_virgin : k_virgin;
 }
 
 // Cundall & Strack's tangential spring (Geotechnique 29:47, 1979): the stored spring s is

@@ -499,27 +499,34 @@ void System::Pass1(int threads) {
 
 // Pass 2 (per pair, vectorised in pair_forces.cpp): each pair is evaluated once and keeps its
 // own history; the grains of a block of pairs are named by a thread-local array.
-void System::Pass2(int threads, double dt_s) {
-  const int n = size();
+detail::PairConstants System::PairConstantsFor(double dt_s) const {
   const auto& lp = law_.parameters;
   const double nu = options_.poisson_ratio;
-  const detail::PairConstants constants{lp.beta,
-                                        lp.hertz_scale,
-                                        options_.youngs_modulus_Pa,
-                                        nu,
-                                        options_.unloading_stiffness_ratio,
-                                        2.0 * (1.0 - nu) / (2.0 - nu),  // Mindlin k_t / k_n
-                                        options_.normal_damping_ratio,
-                                        options_.drag_damping_ratio,
-                                        options_.eta_floor,
-                                        stiffness_exponent_,
-                                        options_.friction_grain,
-                                        dt_s,
-                                        options_.friction == Friction::kCoulomb};
+  return detail::PairConstants{lp.beta,
+                               lp.hertz_scale,
+                               options_.youngs_modulus_Pa,
+                               nu,
+                               options_.unloading_stiffness_ratio,
+                               2.0 * (1.0 - nu) / (2.0 - nu),  // Mindlin k_t / k_n
+                               options_.normal_damping_ratio,
+                               options_.drag_damping_ratio,
+                               options_.eta_floor,
+                               stiffness_exponent_,
+                               options_.friction_grain,
+                               dt_s,
+                               options_.friction == Friction::kCoulomb};
+}
+
+detail::PairSlots System::PairSlotArrays() {
+  return detail::PairSlots{slots_.data(),    torque_x_.data(), torque_y_.data(), torque_z_.data(),
+                           spring_x_.data(), spring_y_.data(), spring_z_.data()};
+}
+
+void System::Pass2(int threads, double dt_s) {
+  const int n = size();
+  const detail::PairConstants constants = PairConstantsFor(dt_s);
   const detail::PairGrains grains = PairGrainArrays();
-  const detail::PairSlots slots{slots_.data(),    torque_x_.data(), torque_y_.data(),
-                                torque_z_.data(), spring_x_.data(), spring_y_.data(),
-                                spring_z_.data()};
+  const detail::PairSlots slots = PairSlotArrays();
   const int blocks = (n + kBlock - 1) / kBlock;
 #pragma omp parallel num_threads(threads)
   {
@@ -536,7 +543,16 @@ void System::Pass2(int threads, double dt_s) {
 // where the grain is upper, then those where it is lower), adds the walls (a block's wall
 // contacts evaluated together, wall_forces.h) and, when integrating, updates the velocities and
 // then the position (symplectic Euler). Wall totals are summed per block, then in order.
-void System::Pass3(int threads, double dt_s, bool integrate) {
+//
+// Fused with pass 2 (one thread): block b's pairs (lower grain in b) are evaluated just before
+// block b's sums, while the block's records and slots are in cache. The same numbers: block
+// b's sums need the pairs whose lower grain is in b or an earlier block (all evaluated by
+// then), and the pairs evaluated after b moves have both grains in later blocks, which have not
+// moved yet. Two threads would race on the pairs across their ranges, so they run pass 2 first.
+double System::Pass3(int threads, double dt_s, bool integrate,
+                     const detail::PairConstants* fused_pairs) {
+  MPDEM_ASSERT(fused_pairs == nullptr || threads == 1,
+               "pass 2 fused into pass 3 on one thread only");
   const int n = size();
   const auto& lp = law_.parameters;
   const law::Variant variant = law_.variant;
@@ -559,6 +575,7 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
   const std::uint32_t* pair_offsets = pair_offsets_.data();
   const double moved_limit2 = 0.25 * skin_m_ * skin_m_;  // (skin / 2)^2
   int moved = 0;
+  double fused_pair_seconds = 0.0;  // one thread: no race
   const detail::WallConstants wall_constants{lp,
                                              variant,
                                              bulk_modulus_Pa_,
@@ -584,8 +601,17 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
     // (3) per grain, the walls added in order, velocities and position.
     detail::WallContacts contacts;
     std::vector<double> sums(7 * static_cast<std::size_t>(kBlock));
+    std::vector<std::uint32_t> lower;
 #pragma omp for schedule(static)
     for (int b = 0; b < blocks; ++b) {
+      if (fused_pairs != nullptr) {
+        const auto start = std::chrono::steady_clock::now();
+        const auto [begin, end] = LowerGrainsOfBlock(b, lower);
+        detail::PairForces(*fused_pairs, PairGrainArrays(), lower.data(), pair_j_.data(), begin,
+                           end, PairSlotArrays());
+        fused_pair_seconds +=
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      }
       std::array<double, 3> loads{0.0, 0.0, 0.0};
       const int i_begin = b * kBlock, i_end = std::min(n, (b + 1) * kBlock);
       contacts.Clear();
@@ -700,6 +726,7 @@ void System::Pass3(int threads, double dt_s, bool integrate) {
   loads_ = totals;
   max_stiffness_ratio_ = max_k_over_m;
   moved_past_skin_ = moved_past_skin_ || moved != 0;
+  return fused_pair_seconds;
 }
 
 void System::ComputeForces(int threads) {
@@ -729,10 +756,18 @@ void System::Step(int threads) {
   lap(pass_seconds_.strains);
   Pass1(threads);
   lap(pass_seconds_.law);
-  Pass2(threads, dt);
-  lap(pass_seconds_.pairs);
-  Pass3(threads, dt, true);  // also moves the grains
-  lap(pass_seconds_.grains);
+  if (threads == 1) {
+    const detail::PairConstants pairs = PairConstantsFor(dt);
+    const double pair_seconds = Pass3(threads, dt, true, &pairs);  // also moves the grains
+    lap(pass_seconds_.grains);
+    pass_seconds_.pairs += pair_seconds;  // timed inside, per block
+    pass_seconds_.grains -= pair_seconds;
+  } else {
+    Pass2(threads, dt);
+    lap(pass_seconds_.pairs);
+    Pass3(threads, dt, true);  // also moves the grains
+    lap(pass_seconds_.grains);
+  }
   walls_.ram_z_m += dt * walls_.ram_velocity_m_per_s;
   time_s_ += dt;
   ++steps_;

@@ -206,7 +206,11 @@ __attribute__((always_inline)) inline void PairChunk(const PairConstants& k, con
   float *sx_here = s.spring_x + first, *sy_here = s.spring_y + first, *sz_here = s.spring_z + first;
 #pragma omp simd
   for (std::int64_t p = 0; p < count; ++p) {
-    const double eps_eff = out[4 * p + 0], eps = out[4 * p + 3];
+    // Pass 0 left 1/|x_c - x_a| in slot[3], negative on the unloading branch (eps_eff < eps):
+    // the normal's scale without a square root and a division here.
+    const double eps_eff = out[4 * p + 0], signed_inv_dist = out[4 * p + 3];
+    const double inv_dist = std::abs(signed_inv_dist);
+    const bool unloading = signed_inv_dist < 0.0;
     const double theta_a = src.theta_a(p), theta_c = src.theta_c(p);
     // Neither grain sees this contact (eta <= 0 on both sides, no overlap): no force.
     const bool seen = !((eps_eff <= 0.0) & (eps_eff + beta * std::max(theta_a, theta_c) <= 0.0));
@@ -221,14 +225,14 @@ __attribute__((always_inline)) inline void PairChunk(const PairConstants& k, con
     const double f_hertz = rc != ra ? 0.5 * (hertz_a + hertz_c) : hertz_a;
     const double f_elastic = f_multi + f_hertz;
     const double dx = src.dx(p), dy = src.dy(p), dz = src.dz(p);
-    const double dist = std::sqrt(dx * dx + dy * dy + dz * dz);
-    const bool active = seen & (f_elastic > 0.0) & (dist > 0.0);
-    const double inv_dist = 1.0 / dist;
+    // |d| > 0 (1/|d| finite): coincident centres have no normal.
+    const bool active =
+        seen & (f_elastic > 0.0) & (inv_dist < std::numeric_limits<double>::infinity());
     const double nx = inv_dist * dx, ny = inv_dist * dy, nz = inv_dist * dz;  // from a to c
     // Normal stiffness with eta the mean of both grains' eta.
     const double eta = 0.5 * (law::Eta(eps_eff, beta, theta_a) + law::Eta(eps_eff, beta, theta_c));
     const double k_n =
-        NormalStiffness(f_multi, f_hertz, eta, eps_eff, eps, length, floor, n_exp, s_unload);
+        NormalStiffness(f_multi, f_hertz, eta, eps_eff, unloading, length, floor, n_exp, s_unload);
     // sqrt(m_eff k_n), m_eff = 1 / (1/m_a + 1/m_c): the damping scale.
     const double root_mk = std::sqrt(k_n / src.inv_mass_sum(p));
     // Velocity of c relative to a at the contact point: v_c - w_c x (r_c n) - v_a - w_a x (r_a n).
@@ -310,12 +314,16 @@ __attribute__((always_inline)) inline double StrainChunk(const Source& src, doub
 #pragma omp simd reduction(max : largest)
   for (std::int64_t p = 0; p < count; ++p) {
     const double dx = src.dx(p), dy = src.dy(p), dz = src.dz(p), length = src.length(p);
-    const double eps = (length - std::sqrt(dx * dx + dy * dy + dz * dz)) / length;
+    const double dist = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const double eps = (length - dist) / length;
     largest = std::max(largest, eps);
     const float updated = UpdatedStrainMax(eps, max_here[p]);
     max_here[p] = updated;
-    out[4 * p + 0] = EffectiveStrain(eps, updated, s_unload, permanent);
-    out[4 * p + 3] = eps;
+    const double eps_eff = EffectiveStrain(eps, updated, s_unload, permanent);
+    out[4 * p + 0] = eps_eff;
+    // For pass 2 (which formed |d| again before): 1/|d|, its sign the unloading branch.
+    const double inv_dist = 1.0 / dist;
+    out[4 * p + 3] = eps_eff < eps ? -inv_dist : inv_dist;
   }
   return largest;
 }

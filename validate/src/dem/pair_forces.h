@@ -22,7 +22,8 @@ struct PairGrains {
 };
 
 // Per-pair arrays, indexed by pair k. On entry slot[4k..4k+3] = eps_eff, F_ji of the lower
-// grain, F_ji of the upper grain, eps; on exit slot[4k..4k+2] = force F on the lower grain (N),
+// grain, F_ji of the upper grain, 1/|x_c - x_a| negated on the unloading branch (eps_eff < eps;
+// PairStrains); on exit slot[4k..4k+2] = force F on the lower grain (N),
 // slot[4k+3] = contact stiffness k_n + k_t (N/m; a pair without force holds +0 in all four and
 // in its torque arm, which pass 3 sums without a test), and torque_x/y/z[k] = n x F
 // (N; n the unit normal from the lower to the upper grain): both grains' torque is their
@@ -44,7 +45,8 @@ struct PairConstants {
 
 // Pass 0 for pairs [begin, end) (lower grain lower[k - begin], upper grain upper[k]): contact
 // strain eps = (R_a + R_c - |x_c - x_a|) / (R_a + R_c), the pair's stored maximum strain
-// updated (rounded down to float, dem.h), slot[4k] = eps_eff and slot[4k+3] = eps. Returns the
+// updated (rounded down to float, dem.h), slot[4k] = eps_eff and slot[4k+3] = 1/|x_c - x_a|,
+// negative when eps_eff < eps (the unloading branch). Returns the
 // largest eps (a max: exact in any order).
 double PairStrains(const PairGrains& grains, double unloading_stiffness_ratio,
                    const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,

@@ -90,7 +90,7 @@ __attribute__((always_inline)) inline void WallBody(const WallConstants& k, cons
     // eta <= 0 and eps_eff <= 0: no law and no Hertz force; or no elastic force at all.
     const bool active = ((eta > 0.0) | (eps_eff > 0.0)) & (f_elastic > 0.0);
     const double k_n =
-        NormalStiffness(f_multi, f_hertz, eta, eps_eff, eps, rc, floor, n_exp, s_unload);
+        NormalStiffness(f_multi, f_hertz, eta, eps_eff, eps_eff < eps, rc, floor, n_exp, s_unload);
     const double root_mk = std::sqrt(k_n / motion[8 * i + kInvMass]);
     const double nx = nxs[q], ny = nys[q], nz = nzs[q];
     // v_rel = v_wall - (v_c + w_c x (r_c n)).

@@ -59,6 +59,8 @@ namespace mpdem::validate::dem {
 
 namespace detail {
 struct PairGrains;  // validate/src/dem/pair_forces.h
+struct PairConstants;
+struct PairSlots;
 }
 
 enum class Friction { kCoulomb, kDrag };
@@ -189,8 +191,13 @@ class System {
   std::pair<std::uint32_t, std::uint32_t> LowerGrainsOfBlock(
       int block, std::vector<std::uint32_t>& lower) const;
   void Pass1(int threads);
+  detail::PairConstants PairConstantsFor(double dt_s) const;
   void Pass2(int threads, double dt_s);
-  void Pass3(int threads, double dt_s, bool integrate);
+  detail::PairSlots PairSlotArrays();
+  // With `fused_pairs` (one thread only), each block's pass 2 runs just before its pass 3;
+  // returns the seconds those pass-2 parts took (0 without).
+  double Pass3(int threads, double dt_s, bool integrate,
+               const detail::PairConstants* fused_pairs = nullptr);
   double EffectiveStrain(double strain, float strain_max) const;
   std::vector<double> Field(const std::vector<double>& records, int stride, int field) const;
   // Grain i's records (validate/src/dem/grain_record.h: kX ... kRadius, kVx ... kInvInertia).
