@@ -234,7 +234,7 @@ class System {
   std::vector<std::uint8_t> pair_lower_in_block_;
   std::vector<float> spring_x_, spring_y_, spring_z_;  // Cundall-Strack spring per pair (m)
   // Per pair and step, 4 numbers per pair together (pair_forces.h): pass 0 leaves eps_eff in
-  // [0] and eps in [3], pass 1 F_ji of the lower grain in [1] and of the upper in [2]; pass 2
+  // [0] and 1/|d| in [3] (negative on the unloading branch), pass 1 F_ji of the lower grain in [1] and of the upper in [2]; pass 2
   // replaces them by the force on the lower grain [0..2] and the contact stiffness k_n + k_t
   // [3] (0: no force), and the torque arm n x F in torque_*_ (float: pair_forces.h); pass 3
   // gathers them per grain.
