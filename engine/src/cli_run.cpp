@@ -118,6 +118,14 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
   ro.threads_per_task = threads_per_task > 0   ? threads_per_task
                         : mpi.active()           ? mpi.DefaultThreadsPerTask()
                                                  : std::max(1, AvailableCores() / jobs);
+  // OpenMP threads (libgomp) spin at every barrier before they sleep: more threads than cores
+  // make tasks that run side by side many times slower, not just share the cores (README,
+  // "Threads spin at OpenMP barriers").
+  if (!mpi.active() && jobs * ro.threads_per_task > AvailableCores())
+    std::cerr << "mpdem: warning: -j " << jobs << " x --threads-per-task " << ro.threads_per_task
+              << " = " << jobs * ro.threads_per_task << " threads on " << AvailableCores()
+              << " cores: tasks running side by side may be many times slower (threads spin at "
+                 "barriers)\n";
   const RunResult result = RunPlan(plan, cache, *executor, ro, &progress);
   progress.ClearLine();
   WriteJsonFile(lock_path, BuildLock(plan, result));

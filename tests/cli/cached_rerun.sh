@@ -21,4 +21,9 @@ expect_eq "$(jq -c '[.tasks[].key]' first.json)" "$(jq -c '[.tasks[].key]' out)"
 jq -e '.tasks[] | select(.label == "each[value=ratio:0]")' out >/dev/null || fail "label each[value=ratio:0]"
 expect_exit 0 "$MPDEM" plan m.json
 contains out "7 tasks, 7 cached, 0 to compute"
+# More threads than cores: a warning (OpenMP threads spin at barriers), and the run goes on.
+cores=$(nproc)
+expect_exit 0 "$MPDEM" run m.json -j 2 --threads-per-task "$cores" --json
+contains err "mpdem: warning: -j 2 x --threads-per-task $cores = $((2 * cores)) threads on $cores cores"
+expect_eq 7 "$(count cached out)" "oversubscribed rerun cached"
 pass "cached rerun"
