@@ -1,14 +1,19 @@
 // RunCli: the `mpdem` command line (issue 2, "CLI"). Subcommands live in cli_run.cpp,
 // cli_inspect.cpp and cli_maintain.cpp; `bench` dispatches to the BenchRegistry.
+#include "mpdem/engine/cli.h"
+
+#include <sched.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <cstdlib>
 #include <iostream>
 
 #include "cli_common.h"
 #include "drift.h"
+#include "mpdem/engine/error.h"
 #include "report_files.h"
 #include "reproduce.h"
-#include "mpdem/engine/cli.h"
-#include "mpdem/engine/error.h"
 
 namespace mpdem::engine {
 
@@ -22,6 +27,21 @@ fs::path ResolveCacheDir(const std::string& option) {
 
 void AddCacheOption(CLI::App* sub, std::string& cache) {
   sub->add_option("--cache", cache, "cache directory (default: $MPDEM_CACHE, else .mpdem/ here)");
+}
+
+int AvailableCores() {
+  cpu_set_t set;
+  if (sched_getaffinity(0, sizeof set, &set) == 0) return std::max(1, CPU_COUNT(&set));
+  return static_cast<int>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN)));
+}
+
+void WarnIfOversubscribed(int jobs, int threads_per_task) {
+  const int cores = AvailableCores();
+  if (jobs * threads_per_task <= cores) return;
+  std::cerr << "mpdem: warning: -j " << jobs << " x --threads-per-task " << threads_per_task
+            << " = " << jobs * threads_per_task << " threads on " << cores
+            << " cores: tasks running side by side may be many times slower (threads spin at "
+               "barriers)\n";
 }
 
 std::string ShortKey(const std::string& key) { return key.substr(0, 12); }

@@ -29,6 +29,14 @@ void AddRunCommands(CLI::App& app, const Registry& registry, CommandTable& table
 void AddInspectCommands(CLI::App& app, const Registry& registry, CommandTable& table);  // show, status, stages, export
 void AddMaintainCommands(CLI::App& app, CommandTable& table);                            // verify, gc
 
+// CPUs this process may run on (its affinity mask), at least 1.
+int AvailableCores();
+// Warns on stderr when jobs x threads_per_task exceeds AvailableCores(): OpenMP threads
+// (libgomp) spin at every barrier before they sleep, so oversubscribed tasks running side by
+// side are many times slower, not just sharing the cores (README, "Threads spin at OpenMP
+// barriers"). The run goes on.
+void WarnIfOversubscribed(int jobs, int threads_per_task);
+
 // Text helpers.
 std::string ShortKey(const std::string& key);  // first 12 hex digits
 std::string FormatSeconds(double s);

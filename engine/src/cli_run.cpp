@@ -1,5 +1,4 @@
 // `mpdem run` and `mpdem plan`.
-#include <sched.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -20,12 +19,6 @@ namespace mpdem::engine {
 namespace fs = std::filesystem;
 
 namespace {
-
-int AvailableCores() {
-  cpu_set_t set;
-  if (sched_getaffinity(0, sizeof set, &set) == 0) return std::max(1, CPU_COUNT(&set));
-  return std::max(1L, sysconf(_SC_NPROCESSORS_ONLN)) > 0 ? static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN)) : 1;
-}
 
 struct PlanArgs {
   std::string manifest;
@@ -118,14 +111,7 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
   ro.threads_per_task = threads_per_task > 0   ? threads_per_task
                         : mpi.active()           ? mpi.DefaultThreadsPerTask()
                                                  : std::max(1, AvailableCores() / jobs);
-  // OpenMP threads (libgomp) spin at every barrier before they sleep: more threads than cores
-  // make tasks that run side by side many times slower, not just share the cores (README,
-  // "Threads spin at OpenMP barriers").
-  if (!mpi.active() && jobs * ro.threads_per_task > AvailableCores())
-    std::cerr << "mpdem: warning: -j " << jobs << " x --threads-per-task " << ro.threads_per_task
-              << " = " << jobs * ro.threads_per_task << " threads on " << AvailableCores()
-              << " cores: tasks running side by side may be many times slower (threads spin at "
-                 "barriers)\n";
+  if (!mpi.active()) WarnIfOversubscribed(jobs, ro.threads_per_task);
   const RunResult result = RunPlan(plan, cache, *executor, ro, &progress);
   progress.ClearLine();
   WriteJsonFile(lock_path, BuildLock(plan, result));

@@ -1,6 +1,5 @@
 #include "reproduce.h"
 
-#include <sched.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -11,6 +10,7 @@
 
 #include "cache.h"
 #include "canonical_json.h"
+#include "cli_common.h"
 #include "mpdem/engine/cli.h"
 #include "mpdem/engine/error.h"
 #include "plan.h"
@@ -100,12 +100,6 @@ void CompareJson(const Json& a, const Json& b, const std::string& path, const To
     if (y.size() > 40) y = y.substr(0, 37) + "...";
     out.push_back((path.empty() ? "value" : path) + ": lock " + x + ", now " + y);
   }
-}
-
-int Cores() {
-  cpu_set_t set;
-  if (sched_getaffinity(0, sizeof set, &set) == 0) return std::max(1, CPU_COUNT(&set));
-  return 1;
 }
 
 // Rebuilds the plan of a lock: tasks in lock order (topological, as `run` wrote them), keys
@@ -246,7 +240,8 @@ int DoReproduce(const Registry& registry, const std::string& lock_path,
     auto executor = MakeLocalExecutor(eo);
     RunOptions ro;
     ro.force = true;
-    ro.threads_per_task = threads > 0 ? threads : std::max(1, Cores() / jobs);
+    ro.threads_per_task = threads > 0 ? threads : std::max(1, AvailableCores() / jobs);
+    WarnIfOversubscribed(jobs, ro.threads_per_task);
     result = RunPlan(runnable, cache, *executor, ro, nullptr);
   }
 

@@ -59,6 +59,10 @@ PY
   [ -f fresh/index.sqlite ]
   expect_status 2 "$MPDEM" reproduce m.lock.json --cache fresh
   grep -q "not empty" err.txt
+  # More threads than cores: reproduced all the same, with run's oversubscription warning.
+  cores=$(nproc)
+  expect_status 0 "$MPDEM" reproduce m.lock.json -j 2 --threads-per-task "$cores"
+  grep -q "mpdem: warning: -j 2 x --threads-per-task $cores = $((2 * cores)) threads on $cores cores" err.txt
   ;;
 reproduce_tampered)
   sleep_manifest
