@@ -517,25 +517,24 @@ detail::PairConstants System::PairConstantsFor(double dt_s) const {
                                options_.friction == Friction::kCoulomb};
 }
 
-detail::PairSlots System::PairSlotArrays() {
-  return detail::PairSlots{slots_.data(),    torque_x_.data(), torque_y_.data(), torque_z_.data(),
-                           spring_x_.data(), spring_y_.data(), spring_z_.data()};
+// Pass 2 for the pairs of block b (lower grain in b); `lower` is the caller's scratch.
+void System::PairsOfBlock(int b, const detail::PairConstants& constants,
+                          std::vector<std::uint32_t>& lower) {
+  const auto [begin, end] = LowerGrainsOfBlock(b, lower);
+  const detail::PairSlots slots{slots_.data(),    torque_x_.data(), torque_y_.data(),
+                                torque_z_.data(), spring_x_.data(), spring_y_.data(),
+                                spring_z_.data()};
+  detail::PairForces(constants, PairGrainArrays(), lower.data(), pair_j_.data(), begin, end, slots);
 }
 
 void System::Pass2(int threads, double dt_s) {
-  const int n = size();
   const detail::PairConstants constants = PairConstantsFor(dt_s);
-  const detail::PairGrains grains = PairGrainArrays();
-  const detail::PairSlots slots = PairSlotArrays();
-  const int blocks = (n + kBlock - 1) / kBlock;
+  const int blocks = (size() + kBlock - 1) / kBlock;
 #pragma omp parallel num_threads(threads)
   {
     std::vector<std::uint32_t> lower;
 #pragma omp for schedule(static)
-    for (int b = 0; b < blocks; ++b) {
-      const auto [begin, end] = LowerGrainsOfBlock(b, lower);
-      detail::PairForces(constants, grains, lower.data(), pair_j_.data(), begin, end, slots);
-    }
+    for (int b = 0; b < blocks; ++b) PairsOfBlock(b, constants, lower);
   }
 }
 
@@ -606,9 +605,7 @@ double System::Pass3(int threads, double dt_s, bool integrate,
     for (int b = 0; b < blocks; ++b) {
       if (fused_pairs != nullptr) {
         const auto start = std::chrono::steady_clock::now();
-        const auto [begin, end] = LowerGrainsOfBlock(b, lower);
-        detail::PairForces(*fused_pairs, PairGrainArrays(), lower.data(), pair_j_.data(), begin,
-                           end, PairSlotArrays());
+        PairsOfBlock(b, *fused_pairs, lower);
         fused_pair_seconds +=
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       }

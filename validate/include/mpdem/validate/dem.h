@@ -60,7 +60,6 @@ namespace mpdem::validate::dem {
 namespace detail {
 struct PairGrains;  // validate/src/dem/pair_forces.h
 struct PairConstants;
-struct PairSlots;
 }
 
 enum class Friction { kCoulomb, kDrag };
@@ -193,7 +192,8 @@ class System {
   void Pass1(int threads);
   detail::PairConstants PairConstantsFor(double dt_s) const;
   void Pass2(int threads, double dt_s);
-  detail::PairSlots PairSlotArrays();
+  void PairsOfBlock(int block, const detail::PairConstants& constants,
+                    std::vector<std::uint32_t>& lower);
   // With `fused_pairs` (one thread only), each block's pass 2 runs just before its pass 3;
   // returns the seconds those pass-2 parts took (0 without).
   double Pass3(int threads, double dt_s, bool integrate,
@@ -234,10 +234,10 @@ class System {
   std::vector<std::uint8_t> pair_lower_in_block_;
   std::vector<float> spring_x_, spring_y_, spring_z_;  // Cundall-Strack spring per pair (m)
   // Per pair and step, 4 numbers per pair together (pair_forces.h): pass 0 leaves eps_eff in
-  // [0] and 1/|d| in [3] (negative on the unloading branch), pass 1 F_ji of the lower grain in [1] and of the upper in [2]; pass 2
-  // replaces them by the force on the lower grain [0..2] and the contact stiffness k_n + k_t
-  // [3] (0: no force), and the torque arm n x F in torque_*_ (float: pair_forces.h); pass 3
-  // gathers them per grain.
+  // [0] and 1/|d| in [3] (negative on the unloading branch), pass 1 F_ji of the lower grain in
+  // [1] and of the upper in [2]; pass 2 replaces them by the force on the lower grain [0..2] and
+  // the contact stiffness k_n + k_t [3] (0: no force), and the torque arm n x F in torque_*_
+  // (float: pair_forces.h); pass 3 gathers them per grain.
   std::vector<double> slots_;
   std::vector<float> torque_x_, torque_y_, torque_z_;
   double list_margin_m_ = 0.0;  // reach + skin used at the last build
