@@ -14,5 +14,6 @@ target_link_libraries(mpdem_validate
 set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/pair_forces.cpp
                     ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/grain_law.cpp
                     ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/wall_forces.cpp
+                    ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/grain_update.cpp
                     ${CMAKE_CURRENT_SOURCE_DIR}/src/dem/vector_pow.cpp APPEND PROPERTY
              COMPILE_OPTIONS -ffp-contract=off -fno-math-errno -fno-trapping-math)

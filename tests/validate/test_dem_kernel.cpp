@@ -2,13 +2,14 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <array>
 
 #include "dem/cpu_simd.h"
 #include "dem/grain_law.h"
+#include "dem/grain_update.h"
 #include "dem/pair_forces.h"
 #include "dem/wall_forces.h"
 #include "mpdem/calibrate/multipoint_law.h"
@@ -278,23 +279,29 @@ TEST(DemKernel, PairSumsFollowTheListsAndGiveTheSameBitsInEveryVariant) {
     tz[k] = static_cast<float>(rng.Uniform(-1e3, 1e3));
   }
   const int i_begin = 17, i_end = 281;  // a block that is not the whole range
-  std::vector<double> start(7 * (i_end - i_begin));
+  // The starting sums (the unused entry +0, as the kernel leaves it).
+  constexpr int kF = detail::kSumFields;
+  std::vector<double> start(kF * (i_end - i_begin));
   for (std::size_t e = 0; e < start.size(); ++e)
-    start[e] = e % 7 == 2 ? -rng.Uniform(0, 1e-4) : (e % 3 ? 0.0 : -0.0);
+    start[e] = e % kF == detail::kSumUnused ? 0.0
+               : e % kF == detail::kSumFz   ? -rng.Uniform(0, 1e-4)
+                                            : (e % 3 ? 0.0 : -0.0);
   // Reference: written out here, one pair at a time in the contract's order.
   std::vector<double> expected = start;
   for (int c = i_begin; c < i_end; ++c) {
-    double* e = &expected[7 * (c - i_begin)];
+    double* e = &expected[kF * (c - i_begin)];
+    double* arm = e + detail::kSumArmX;
+    double& k_sum = e[detail::kSumStiffness];
     for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
       const std::uint32_t k = upper_pair[u];
       for (int q = 0; q < 3; ++q) e[q] = e[q] - slot[4 * k + q];
-      e[3] = e[3] + tx[k], e[4] = e[4] + ty[k], e[5] = e[5] + tz[k];
-      e[6] = e[6] + slot[4 * k + 3];
+      arm[0] = arm[0] + tx[k], arm[1] = arm[1] + ty[k], arm[2] = arm[2] + tz[k];
+      k_sum = k_sum + slot[4 * k + 3];
     }
     for (std::uint32_t k = pair_offsets[c]; k < pair_offsets[c + 1]; ++k) {
       for (int q = 0; q < 3; ++q) e[q] = e[q] + slot[4 * k + q];
-      e[3] = e[3] + tx[k], e[4] = e[4] + ty[k], e[5] = e[5] + tz[k];
-      e[6] = e[6] + slot[4 * k + 3];
+      arm[0] = arm[0] + tx[k], arm[1] = arm[1] + ty[k], arm[2] = arm[2] + tz[k];
+      k_sum = k_sum + slot[4 * k + 3];
     }
   }
   EXPECT_GT(upper_pair.size(), 500u);
@@ -549,6 +556,120 @@ TEST(DemKernel, WallForceVariantsGiveTheSameBits) {
                   0)
             << "variant " << v;
       }
+    }
+  }
+}
+
+// Pass 3's per-grain loops (grain_update.h): the wall screen is the shortcut rules grain by
+// grain, and the update is symplectic Euler as written out here, in every variant to the bit
+// (AVX-512 transposes 8 records at a time; the block 17..281 leaves a tail of 8k + 0..7 grains).
+TEST(DemKernel, PassThreeGrainLoopsAreTheScalarRulesInEveryVariant) {
+  Random rng(123);
+  const int grains = 300, i_begin = 17;
+  const double die = 6.0 * kR, bottom = 0.0, ram = 12.0 * kR;
+  std::vector<double> position(4 * grains), motion(8 * grains), theta(grains);
+  std::vector<float> x0(grains), y0(grains), z0(grains);
+  for (int i = 0; i < grains; ++i) {
+    double* p = &position[4 * i];
+    const double rho = die * std::sqrt(rng.Uniform(0.0, 1.0)), a = rng.Uniform(0.0, 2 * M_PI);
+    p[detail::kX] = rho * std::cos(a), p[detail::kY] = rho * std::sin(a);
+    p[detail::kZ] = rng.Uniform(bottom, ram);
+    p[detail::kRadius] = kR * rng.Uniform(0.9, 1.1);
+    theta[i] = i % 5 == 0 ? 0.0 : rng.Uniform(0.0, 0.5);
+    for (int f = 0; f < 8; ++f) motion[8 * i + f] = rng.Uniform(-0.1, 0.1);
+    motion[8 * i + detail::kInvMass] = rng.Uniform(1e5, 2e5);
+    motion[8 * i + detail::kInvInertia] = rng.Uniform(1e11, 2e11);
+    const double shift = i % 3 == 0 ? 0.0 : 2e-5;  // some grains past the skin limit
+    x0[i] = static_cast<float>(p[detail::kX] + shift);
+    y0[i] = static_cast<float>(p[detail::kY]);
+    z0[i] = static_cast<float>(p[detail::kZ] - shift);
+  }
+  for (const bool all_walls : {true, false}) {
+    const detail::WallScreen screen{true, true, all_walls, die, bottom, ram, 0.05};
+    for (int i_end : {281, 282, 288}) {
+      const int n = i_end - i_begin;
+      std::vector<std::uint8_t> expected(n);
+      for (int c = i_begin; c < i_end; ++c) {
+        const double* p = &position[4 * c];
+        const double reach = p[detail::kRadius] * (1.0 + std::max(0.0, 0.05 * theta[c]));
+        const double rho2 = p[detail::kX] * p[detail::kX] + p[detail::kY] * p[detail::kY];
+        expected[c - i_begin] = static_cast<std::uint8_t>(
+            (detail::FartherFromCylinderThan(rho2, die, reach) ? 0 : 1) |
+            (detail::FartherThan(p[detail::kZ] - bottom, reach) ? 0 : 2) |
+            (all_walls && !detail::FartherThan(ram - p[detail::kZ], reach) ? 4 : 0));
+      }
+      int near_any = 0;
+      for (std::uint8_t e : expected) near_any += e != 0;
+      EXPECT_GT(near_any, n / 10);
+      EXPECT_LT(near_any, n - n / 10);
+      for (int v = 0; v <= static_cast<int>(detail::CpuSimdLevel()); ++v) {
+        std::vector<std::uint8_t> got(n, 0xAA);
+        detail::ScreenWallsVariant(v, screen, position.data(), theta.data(), i_begin, i_end,
+                                   got.data());
+        EXPECT_EQ(got, expected) << "variant " << v << " i_end " << i_end;
+      }
+    }
+  }
+  // The update: sums with signed zeros and mixed magnitudes, some torques complete already.
+  const int i_end = 283, n = i_end - i_begin;
+  std::vector<double> sums(detail::kSumFields * n);
+  std::vector<std::uint8_t> torque_done(n);
+  for (int e = 0; e < static_cast<int>(sums.size()); ++e)
+    sums[e] = e % 11 == 0 ? -0.0 : rng.Uniform(-1, 1) * std::pow(10.0, rng.Uniform(-6, 2));
+  for (int q = 0; q < n; ++q) {
+    sums[detail::kSumFields * q + detail::kSumStiffness] = rng.Uniform(0.0, 1e6);
+    torque_done[q] = q % 7 == 0;
+  }
+  const double dt = 3e-7, limit2 = 1e-10;
+  for (const bool integrate : {true, false}) {
+    std::vector<double> want_position = position, want_motion = motion;
+    std::vector<double> want_f(3 * grains, 0.0);
+    double want_max = 0.5;
+    int want_moved = 0;
+    for (int c = i_begin; c < i_end; ++c) {
+      const double* sum = &sums[detail::kSumFields * (c - i_begin)];
+      double *p = &want_position[4 * c], *m = &want_motion[8 * c];
+      const double r = p[detail::kRadius];
+      for (int d = 0; d < 3; ++d) want_f[3 * c + d] = sum[d];
+      want_max = std::max(want_max, sum[detail::kSumStiffness] * m[detail::kInvMass]);
+      if (!integrate) continue;
+      for (int d = 0; d < 3; ++d) {
+        const double torque =
+            torque_done[c - i_begin] ? sum[detail::kSumArmX + d] : r * sum[detail::kSumArmX + d];
+        m[detail::kVx + d] += dt * m[detail::kInvMass] * sum[d];
+        m[detail::kWx + d] += dt * m[detail::kInvInertia] * torque;
+        p[d] += dt * m[detail::kVx + d];
+      }
+      const double dx = p[0] - x0[c], dy = p[1] - y0[c], dz = p[2] - z0[c];
+      if (dx * dx + dy * dy + dz * dz > limit2) want_moved = 1;
+    }
+    EXPECT_EQ(want_moved, integrate ? 1 : 0);
+    for (int v = 0; v <= static_cast<int>(detail::CpuSimdLevel()); ++v) {
+      std::vector<double> got_position = position, got_motion = motion;
+      std::vector<double> fx(grains, 0.0), fy(grains, 0.0), fz(grains, 0.0);
+      const detail::Integration u{
+          got_position.data(), got_motion.data(), x0.data(), y0.data(), z0.data(), fx.data(),
+          fy.data(),           fz.data(),         dt,        limit2,    integrate};
+      double max_k = 0.5;
+      int moved = 0;
+      detail::IntegrateBlockVariant(v, u, i_begin, i_end, sums.data(), torque_done.data(), max_k,
+                                    moved);
+      std::vector<double> got_f(3 * grains);
+      for (int c = 0; c < grains; ++c)
+        got_f[3 * c] = fx[c], got_f[3 * c + 1] = fy[c], got_f[3 * c + 2] = fz[c];
+      const std::string where =
+          "variant " + std::to_string(v) + " integrate " + std::to_string(integrate);
+      EXPECT_EQ(
+          std::memcmp(got_position.data(), want_position.data(), position.size() * sizeof(double)),
+          0)
+          << where;
+      EXPECT_EQ(std::memcmp(got_motion.data(), want_motion.data(), motion.size() * sizeof(double)),
+                0)
+          << where;
+      EXPECT_EQ(std::memcmp(got_f.data(), want_f.data(), got_f.size() * sizeof(double)), 0)
+          << where;
+      EXPECT_EQ(max_k, want_max) << where;
+      EXPECT_EQ(moved, want_moved) << where;
     }
   }
 }

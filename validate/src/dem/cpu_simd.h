@@ -1,9 +1,10 @@
 // The widest SIMD level this CPU runs, for the DEM kernel's per-ISA code (the clones of
-// pair_forces.cpp, grain_law.cpp and wall_forces.cpp, vector_pow.cpp's pow). Checked
-// once per process, never from the thread count, so every thread and every run on this machine
-// uses the same code. The environment variable MPDEM_SIMD (baseline, avx2 or avx512) lowers
-// it, so that one machine can run every variant of the whole kernel (tests, CI machines
-// without AVX-512); a level the CPU cannot run, or another word, stops the process with exit 2.
+// pair_forces.cpp, grain_law.cpp, wall_forces.cpp and grain_update.cpp, vector_pow.cpp's
+// pow). Checked once per process, never from the thread count, so every thread and every run
+// on this machine uses the same code. The environment variable MPDEM_SIMD (baseline, avx2 or
+// avx512) lowers it, so that one machine can run every variant of the whole kernel (tests, CI
+// machines without AVX-512); a level the CPU cannot run, or another word, stops the process
+// with exit 2.
 #pragma once
 
 #include <cstdio>

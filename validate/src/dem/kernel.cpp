@@ -1,5 +1,7 @@
 // DEM kernel: neighbour lists, the four passes of a step (the two per-pair ones in
 // pair_forces.cpp), measures. See dem.h for the model and the determinism rules.
+#include <omp.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -8,14 +10,13 @@
 #include <numeric>
 #include <sstream>
 
-#include <omp.h>
-
-#include "mpdem/engine/error.h"
-#include "mpdem/validate/dem.h"
-#include "mpdem/validate/vector_pow.h"
 #include "contact_model.h"
 #include "grain_law.h"
 #include "grain_record.h"
+#include "grain_update.h"
+#include "mpdem/engine/error.h"
+#include "mpdem/validate/dem.h"
+#include "mpdem/validate/vector_pow.h"
 #include "pair_forces.h"
 #include "wall_forces.h"
 
@@ -42,18 +43,7 @@ std::string Bad(const std::string& field, double value, const std::string& why) 
   return s.str();
 }
 
-// Shortcuts for the walls of grains far from them: decide "the grain's surface is farther than
-// reach_m from the wall" without the sqrt and division of the exact contact strain, and only
-// when the exact strain would be clearly beyond it too (a margin of 1e-9 relative, far above
-// rounding), so that every decision equals the exact one.
-inline bool FartherThan(double distance_m, double reach_m) {
-  return distance_m > reach_m * (1.0 + 1e-9);
-}
-// The same for the cylinder, from rho^2 = x^2 + y^2 of the grain centre.
-inline bool FartherFromCylinderThan(double rho2_m2, double die_radius_m, double reach_m) {
-  const double inner = die_radius_m - reach_m * (1.0 + 1e-9);
-  return (inner > 0.0) & (rho2_m2 < inner * inner * (1.0 - 1e-12));  // no branch: both cheap
-}
+using detail::FartherThan, detail::FartherFromCylinderThan;  // grain_update.h
 
 }  // namespace
 
@@ -593,13 +583,22 @@ double System::Pass3(int threads, double dt_s, bool integrate,
                                        theta_.data(),     tau_.data(),
                                        sum_eta_p_.data(), pressure_.data(),
                                        wall_strain_max_.data(), wall_spring_.data()};
+  const detail::WallScreen screen{
+      walls_.cylinder,   walls_.bottom,  walls_.ram, walls_.cylinder_radius_m,
+      walls_.bottom_z_m, walls_.ram_z_m, beta};
+  const bool all_walls = walls_.cylinder && walls_.bottom && walls_.ram;
+  const detail::Integration integration{
+      position_.data(), motion_.data(), x0_.data(), y0_.data(),   z0_.data(), fx_.data(),
+      fy_.data(),       fz_.data(),     dt_s,       moved_limit2, integrate};
 #pragma omp parallel num_threads(threads) reduction(max : max_k_over_m, moved)
   {
     // Per block: (1) each grain's pair sums, and the wall contacts in reach collected (the
-    // others' springs cleared); (2) the block's wall contacts together (wall_forces.h);
-    // (3) per grain, the walls added in order, velocities and position.
+    // others' springs cleared); (2) the block's wall contacts together (wall_forces.h), added
+    // to their grains' sums in order; (3) forces, velocities and positions of the whole block
+    // (grain_update.h).
     detail::WallContacts contacts;
-    std::vector<double> sums(7 * static_cast<std::size_t>(kBlock));
+    std::vector<double> sums(detail::kSumFields * static_cast<std::size_t>(kBlock));
+    std::array<std::uint8_t, kBlock> near{}, torque_done{};
     std::vector<std::uint32_t> lower;
 #pragma omp for schedule(static)
     for (int b = 0; b < blocks; ++b) {
@@ -615,10 +614,10 @@ double System::Pass3(int threads, double dt_s, bool integrate,
       // Weight m g along -z (the unscaled mass: the scaled one is 1 / inv_mass). Without
       // gravity the signed zero the division gives, without a division per grain.
       for (int c = i_begin; c < i_end; ++c) {
-        double* sum = &sums[7 * static_cast<std::size_t>(c - i_begin)];
-        sum[0] = sum[1] = 0.0;
-        sum[2] = has_gravity ? -gravity / (Motion(c)[kInvMass] * mass_scaling) : -gravity * 0.0;
-        sum[3] = sum[4] = sum[5] = sum[6] = 0.0;
+        double* sum = &sums[detail::kSumFields * static_cast<std::size_t>(c - i_begin)];
+        for (int f = 0; f < detail::kSumFields; ++f) sum[f] = 0.0;
+        sum[detail::kSumFz] =
+            has_gravity ? -gravity / (Motion(c)[kInvMass] * mass_scaling) : -gravity * 0.0;
       }
       // Pair (a, c), a < c: c gets -F and the torque r_c (-n) x (-F) = r_c n x F; pair
       // (c, j), c < j: c gets F and r_c n x F (pass 2 stored n x F). Pairs without force
@@ -627,29 +626,35 @@ double System::Pass3(int threads, double dt_s, bool integrate,
       // the benchmark is a contact). pair_forces.cpp sums in 256-bit lanes where it can.
       detail::PairSums(slots, torque_x, torque_y, torque_z, upper_offsets, upper_pair,
                        pair_offsets, i_begin, i_end, sums.data());
+      // Walls: a mirror grain pushing with F_ai + Hertz (DESIGN section 4). A wall out of
+      // reach (eps <= 0 and eps + beta theta <= 0, so eps_eff <= eps gives no force either)
+      // only clears its spring. Most grains are far from every wall: the shortcut (no sqrt,
+      // no division; grain_update.h) takes the same decision whenever the surface is beyond
+      // the bulging reach, for the whole block at once.
+      detail::ScreenWalls(screen, position_.data(), theta_.data(), i_begin, i_end, near.data());
       for (int c = i_begin; c < i_end; ++c) {
-        // Walls: a mirror grain pushing with F_ai + Hertz (DESIGN section 4). A wall out of
-        // reach (eps <= 0 and eps + beta theta <= 0, so eps_eff <= eps gives no force either)
-        // only clears its spring. Most grains are far from every wall: the shortcut (no sqrt,
-        // no division) takes the same decision whenever the surface is beyond the bulging reach.
-        const double rc = Position(c)[kRadius], theta_c = theta_[c];
-        const double xc = Position(c)[kX], yc = Position(c)[kY], zc = Position(c)[kZ];
-        const double reach = rc * (1.0 + std::max(0.0, beta * theta_c));
+        const unsigned near_c = near[c - i_begin];
+        float* springs = &wall_spring_[3 * static_cast<std::size_t>(c) * kWalls];
+        if (near_c == 0 && all_walls) {
+          std::fill(springs, springs + 3 * kWalls, 0.0f);
+          continue;
+        }
         auto clear = [&](int w) {
-          float* spring = &wall_spring_[3 * (c * kWalls + w)];
+          float* spring = springs + 3 * w;
           spring[0] = spring[1] = spring[2] = 0.0f;
         };
+        const double rc = Position(c)[kRadius], theta_c = theta_[c];
+        const double xc = Position(c)[kX], yc = Position(c)[kY], zc = Position(c)[kZ];
         auto out_of_reach = [&](double distance_m) {
           const double eps = (rc - distance_m) / rc;
           return !(eps > 0.0 || eps + beta * theta_c > 0.0);
         };
         const auto g = static_cast<std::uint32_t>(c);
         if (walls_.cylinder) {
-          const double rho2 = xc * xc + yc * yc;
-          if (FartherFromCylinderThan(rho2, walls_.cylinder_radius_m, reach)) {
+          if (!(near_c & (1u << kCylinder))) {
             clear(kCylinder);
           } else {
-            const double rho = std::sqrt(rho2);
+            const double rho = std::sqrt(xc * xc + yc * yc);
             if (rho > 0.0) {
               if (out_of_reach(walls_.cylinder_radius_m - rho))
                 clear(kCylinder);
@@ -661,56 +666,47 @@ double System::Pass3(int threads, double dt_s, bool integrate,
         }
         if (walls_.bottom) {
           const double d = zc - walls_.bottom_z_m;
-          if (FartherThan(d, reach) || out_of_reach(d))
+          if (!(near_c & (1u << kBottom)) || out_of_reach(d))
             clear(kBottom);
           else
             contacts.Add(g, kBottom, d, 0.0, 0.0, -1.0, 0.0);
         }
         if (walls_.ram) {
           const double d = walls_.ram_z_m - zc;
-          if (FartherThan(d, reach) || out_of_reach(d))
+          if (!(near_c & (1u << kRam)) || out_of_reach(d))
             clear(kRam);
           else
             contacts.Add(g, kRam, d, 0.0, 0.0, 1.0, walls_.ram_velocity_m_per_s);
         }
       }
       detail::WallForces(wall_constants, wall_grains, contacts);
-      std::size_t next = 0;
-      for (int c = i_begin; c < i_end; ++c) {
-        const double* sum = &sums[7 * static_cast<std::size_t>(c - i_begin)];
-        const double rc = Position(c)[kRadius], inv_mass_c = Motion(c)[kInvMass];
-        Vec3 force{sum[0], sum[1], sum[2]};
-        Vec3 torque = rc * Vec3{sum[3], sum[4], sum[5]};
-        double k_sum = sum[6];
-        for (; next < contacts.size() && contacts.grain[next] == static_cast<std::uint32_t>(c);
-             ++next) {
+      // The wall contacts added to their grains' sums, in order; those grains' torque is
+      // then complete (the others' is formed from the arm sum in IntegrateBlock).
+      std::fill(torque_done.begin(), torque_done.end(), std::uint8_t{0});
+      for (std::size_t next = 0; next < contacts.size();) {
+        const std::uint32_t c = contacts.grain[next];
+        double* sum = &sums[detail::kSumFields * static_cast<std::size_t>(c - i_begin)];
+        const double rc = Position(static_cast<int>(c))[kRadius];
+        Vec3 force{sum[detail::kSumFx], sum[detail::kSumFy], sum[detail::kSumFz]};
+        Vec3 torque =
+            rc * Vec3{sum[detail::kSumArmX], sum[detail::kSumArmY], sum[detail::kSumArmZ]};
+        double k_sum = sum[detail::kSumStiffness];
+        for (; next < contacts.size() && contacts.grain[next] == c; ++next) {
           if (!(contacts.active[next] > 0.0)) continue;
           force = force + Vec3{contacts.fx[next], contacts.fy[next], contacts.fz[next]};
           torque = torque + Vec3{contacts.tx[next], contacts.ty[next], contacts.tz[next]};
           k_sum += contacts.stiffness[next];
           loads[contacts.wall[next]] += contacts.normal_force[next];
         }
-        fx_[c] = force.x;
-        fy_[c] = force.y;
-        fz_[c] = force.z;
-        max_k_over_m = std::max(max_k_over_m, k_sum * inv_mass_c);
-        if (integrate) {
-          double *pc = Position(c), *mc = Motion(c);
-          mc[kVx] += dt_s * inv_mass_c * force.x;
-          mc[kVy] += dt_s * inv_mass_c * force.y;
-          mc[kVz] += dt_s * inv_mass_c * force.z;
-          mc[kWx] += dt_s * mc[kInvInertia] * torque.x;
-          mc[kWy] += dt_s * mc[kInvInertia] * torque.y;
-          mc[kWz] += dt_s * mc[kInvInertia] * torque.z;
-          // Positions in the same pass: no grain's pass 3 reads another grain's position (the
-          // torque arms are stored), so moving c now changes nothing but saves a sweep.
-          pc[kX] += dt_s * mc[kVx];
-          pc[kY] += dt_s * mc[kVy];
-          pc[kZ] += dt_s * mc[kVz];
-          const double dx = pc[kX] - x0_[c], dy = pc[kY] - y0_[c], dz = pc[kZ] - z0_[c];
-          if (dx * dx + dy * dy + dz * dz > moved_limit2) moved = 1;
-        }
+        sum[detail::kSumFx] = force.x, sum[detail::kSumFy] = force.y, sum[detail::kSumFz] = force.z;
+        sum[detail::kSumArmX] = torque.x, sum[detail::kSumArmY] = torque.y;
+        sum[detail::kSumArmZ] = torque.z, sum[detail::kSumStiffness] = k_sum;
+        torque_done[c - i_begin] = 1;
       }
+      // Forces out, velocities and positions (no pass 3 reads another grain's position: the
+      // torque arms are stored, so moving grains now changes nothing but saves a sweep).
+      detail::IntegrateBlock(integration, i_begin, i_end, sums.data(), torque_done.data(),
+                             max_k_over_m, moved);
       block_loads[b] = loads;
     }
   }

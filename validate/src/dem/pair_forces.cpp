@@ -10,6 +10,7 @@
 #include "cpu_simd.h"
 #include "mpdem/calibrate/multipoint_law.h"
 #include "mpdem/engine/error.h"
+#include "record_transpose.h"
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
@@ -75,56 +76,6 @@ struct StagedSource {
 // -Wmaybe-uninitialized reports as uninitialised (a false positive, GCC bug 105593).
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-// 8 position records (x, y, z, r) -> 4 vectors of 8 lanes.
-__attribute__((target("avx512f"), always_inline)) inline void Transpose8x4(
-    const double* base, const std::int64_t* idx, __m512d& f0, __m512d& f1, __m512d& f2,
-    __m512d& f3) {
-  __m512d q[4];  // records j and j + 4 in the two halves
-  for (int j = 0; j < 4; ++j)
-    q[j] = _mm512_insertf64x4(_mm512_zextpd256_pd512(_mm256_loadu_pd(base + 4 * idx[j])),
-                              _mm256_loadu_pd(base + 4 * idx[j + 4]), 1);
-  const __m512d q0 = q[0], q1 = q[1], q2 = q[2], q3 = q[3];
-  const __m512d t0 = _mm512_unpacklo_pd(q0, q1), t1 = _mm512_unpackhi_pd(q0, q1);
-  const __m512d t2 = _mm512_unpacklo_pd(q2, q3), t3 = _mm512_unpackhi_pd(q2, q3);
-  const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
-  const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
-  f0 = _mm512_permutex2var_pd(t0, lo, t2);
-  f2 = _mm512_permutex2var_pd(t0, hi, t2);
-  f1 = _mm512_permutex2var_pd(t1, lo, t3);
-  f3 = _mm512_permutex2var_pd(t1, hi, t3);
-}
-// 8 motion records (8 doubles each) -> 8 vectors of 8 lanes.
-__attribute__((target("avx512f"), always_inline)) inline void Transpose8x8(
-    const double* base, const std::int64_t* idx, __m512d f[8]) {
-  __m512d r[8];
-  for (int j = 0; j < 8; ++j) r[j] = _mm512_loadu_pd(base + 8 * idx[j]);
-  __m512d t[8];
-  for (int j = 0; j < 4; ++j) {
-    t[2 * j] = _mm512_unpacklo_pd(r[2 * j], r[2 * j + 1]);      // fields 0 2 4 6 of rows 2j, 2j+1
-    t[2 * j + 1] = _mm512_unpackhi_pd(r[2 * j], r[2 * j + 1]);  // fields 1 3 5 7
-  }
-  const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
-  const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
-  // s: rows 0-3 (from t0..t3) and rows 4-7 (t4..t7); fields (0,4) (2,6) (1,5) (3,7).
-  const __m512d s0 = _mm512_permutex2var_pd(t[0], lo, t[2]),
-                s1 = _mm512_permutex2var_pd(t[0], hi, t[2]);
-  const __m512d s2 = _mm512_permutex2var_pd(t[1], lo, t[3]),
-                s3 = _mm512_permutex2var_pd(t[1], hi, t[3]);
-  const __m512d s4 = _mm512_permutex2var_pd(t[4], lo, t[6]),
-                s5 = _mm512_permutex2var_pd(t[4], hi, t[6]);
-  const __m512d s6 = _mm512_permutex2var_pd(t[5], lo, t[7]),
-                s7 = _mm512_permutex2var_pd(t[5], hi, t[7]);
-  const __m512i lo4 = _mm512_set_epi64(11, 10, 9, 8, 3, 2, 1, 0);
-  const __m512i hi4 = _mm512_set_epi64(15, 14, 13, 12, 7, 6, 5, 4);
-  f[0] = _mm512_permutex2var_pd(s0, lo4, s4);
-  f[4] = _mm512_permutex2var_pd(s0, hi4, s4);
-  f[2] = _mm512_permutex2var_pd(s1, lo4, s5);
-  f[6] = _mm512_permutex2var_pd(s1, hi4, s5);
-  f[1] = _mm512_permutex2var_pd(s2, lo4, s6);
-  f[5] = _mm512_permutex2var_pd(s2, hi4, s6);
-  f[3] = _mm512_permutex2var_pd(s3, lo4, s7);
-  f[7] = _mm512_permutex2var_pd(s3, hi4, s7);
-}
 // Radii and separation of the 8 pairs (a[j], c[j]) into entries q..q+7 (both passes stage them).
 __attribute__((target("avx512f"), always_inline)) inline void StagePositions8(
     const double* position, const std::int64_t* a, const std::int64_t* c, int q, Staged& st) {
@@ -425,9 +376,9 @@ void PairSumsBaseline(const double* slot, const float* torque_x, const float* to
                       const std::uint32_t* upper_pair, const std::uint32_t* pair_offsets,
                       int i_begin, int i_end, double* sums) {
   for (int c = i_begin; c < i_end; ++c) {
-    double* sum = sums + 7 * static_cast<std::size_t>(c - i_begin);
-    double fx = sum[0], fy = sum[1], fz = sum[2], gx = sum[3], gy = sum[4], gz = sum[5],
-           k_sum = sum[6];
+    double* sum = sums + kSumFields * static_cast<std::size_t>(c - i_begin);
+    double fx = sum[kSumFx], fy = sum[kSumFy], fz = sum[kSumFz], k_sum = sum[kSumStiffness];
+    double gx = sum[kSumArmX], gy = sum[kSumArmY], gz = sum[kSumArmZ];
     for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
       const std::uint32_t k = upper_pair[u];
       const double* s = slot + 4 * static_cast<std::size_t>(k);
@@ -441,7 +392,8 @@ void PairSumsBaseline(const double* slot, const float* torque_x, const float* to
       gx += torque_x[k], gy += torque_y[k], gz += torque_z[k];
       k_sum += s[3];
     }
-    sum[0] = fx, sum[1] = fy, sum[2] = fz, sum[3] = gx, sum[4] = gy, sum[5] = gz, sum[6] = k_sum;
+    sum[kSumFx] = fx, sum[kSumFy] = fy, sum[kSumFz] = fz, sum[kSumStiffness] = k_sum;
+    sum[kSumArmX] = gx, sum[kSumArmY] = gy, sum[kSumArmZ] = gz;
   }
 }
 
@@ -462,9 +414,9 @@ __attribute__((target("avx2"))) void PairSumsAvx2(const double* slot, const floa
                                                   int i_end, double* sums) {
   const __m256d flip_force = _mm256_set_pd(0.0, -0.0, -0.0, -0.0);  // lanes x, y, z; not k
   for (int c = i_begin; c < i_end; ++c) {
-    double* sum = sums + 7 * static_cast<std::size_t>(c - i_begin);
-    __m256d f = _mm256_set_pd(sum[6], sum[2], sum[1], sum[0]);    // F_x, F_y, F_z, k
-    __m256d g = _mm256_set_pd(0.0, sum[5], sum[4], sum[3]);       // arm x, y, z, unused
+    double* sum = sums + kSumFields * static_cast<std::size_t>(c - i_begin);
+    __m256d f = _mm256_loadu_pd(sum + kSumFx);    // F_x, F_y, F_z, k
+    __m256d g = _mm256_loadu_pd(sum + kSumArmX);  // arm x, y, z, unused
     for (std::uint32_t u = upper_offsets[c]; u < upper_offsets[c + 1]; ++u) {
       const std::uint32_t k = upper_pair[u];
       const __m256d s = _mm256_loadu_pd(slot + 4 * static_cast<std::size_t>(k));
@@ -475,11 +427,8 @@ __attribute__((target("avx2"))) void PairSumsAvx2(const double* slot, const floa
       f = _mm256_add_pd(f, _mm256_loadu_pd(slot + 4 * static_cast<std::size_t>(k)));
       g = _mm256_add_pd(g, TorqueArm4(torque_x, torque_y, torque_z, k));
     }
-    alignas(32) double fv[4], gv[4];
-    _mm256_store_pd(fv, f);
-    _mm256_store_pd(gv, g);
-    sum[0] = fv[0], sum[1] = fv[1], sum[2] = fv[2], sum[6] = fv[3];
-    sum[3] = gv[0], sum[4] = gv[1], sum[5] = gv[2];
+    _mm256_storeu_pd(sum + kSumFx, f);
+    _mm256_storeu_pd(sum + kSumArmX, g);
   }
 }
 #endif

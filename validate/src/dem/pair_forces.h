@@ -57,9 +57,25 @@ void PairForces(const PairConstants& constants, const PairGrains& grains,
                 const std::uint32_t* lower, const std::uint32_t* upper, std::uint32_t begin,
                 std::uint32_t end, const PairSlots& slots);
 
-// Pass 3's pair sums for grains [i_begin, i_end): for grain c, sum = sums + 7 (c - i_begin)
-// holds on entry its starting force (the weight) and receives (F_x, F_y, F_z, torque arm sum
-// x, y, z, stiffness sum): over the pairs where c is the upper grain (-F, +n x F, +k; list
+// Pass 3's per-grain sums, kSumFields doubles per grain: the force (N), the stiffness sum (N/m),
+// the torque arm sum (times the radius: the torque) and one unused entry, i.e. the two 256-bit
+// lanes of PairSums' AVX2 form and one record for grain_update.cpp's transposes.
+enum SumField : int {
+  kSumFx,
+  kSumFy,
+  kSumFz,
+  kSumStiffness,
+  kSumArmX,
+  kSumArmY,
+  kSumArmZ,
+  kSumUnused,
+  kSumFields
+};
+static_assert(kSumFields == 8, "sums are two 256-bit lanes");
+
+// Pass 3's pair sums for grains [i_begin, i_end): for grain c, sum = sums + kSumFields (c -
+// i_begin) holds on entry its starting force (the weight) and receives the pair sums (SumField):
+// over the pairs where c is the upper grain (-F, +n x F, +k; list
 // upper_pair[upper_offsets[c] .. upper_offsets[c+1]), lower grains ascending), then those where
 // it is the lower one (+F, +n x F, +k; pairs pair_offsets[c] .. pair_offsets[c+1]), added one
 // pair at a time in that order (the order of law::ComputeGrainState's contacts). The torque arm

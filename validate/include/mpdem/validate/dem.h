@@ -18,7 +18,8 @@
 //           index order), adds walls (F_ai + Hertz, damping, friction; a block's wall contacts
 //           evaluated together, validate/src/dem/wall_forces.h), updates velocities,
 //           then the position (no pass 3 reads another grain's position), and whether any
-//           grain has moved more than half the skin.
+//           grain has moved more than half the skin; which walls a grain may reach and the
+//           update run 8 grains at a time (validate/src/dem/grain_update.h).
 // Wall totals are summed in fixed blocks of grains, then the blocks in order.
 // The SIMD passes are compiled for AVX-512, AVX2 and baseline x86-64 without FMA contraction,
 // so every variant gives the same bits; eta^p and tau^m come from our SIMD pow (within 1 ulp of
