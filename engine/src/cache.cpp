@@ -136,11 +136,16 @@ Cache::Cache(const fs::path& dir, bool create) : dir_(fs::absolute(dir).lexicall
   }
   sqlite3_busy_timeout(db_, 30000);
   try {
-    Exec("PRAGMA journal_mode=WAL");
+    // Runs that open a new cache at the same moment race to set it up. SQLite answers some of
+    // those races with SQLITE_BUSY at once instead of waiting (a statement that read the schema
+    // and then needs to write after another connection wrote, which would deadlock): so the
+    // schema is created in an IMMEDIATE transaction (the write lock first, with the busy wait),
+    // and each set-up step is retried while the index stays busy, for as long as the timeout.
+    RetryWhileBusy("PRAGMA journal_mode=WAL");
     // NORMAL is durable in WAL mode except for the last transactions on power loss; artifacts
     // are fsynced before they are recorded, so a lost record only means a recomputation.
-    Exec("PRAGMA synchronous=NORMAL");
-    Exec(kSchema);
+    RetryWhileBusy("PRAGMA synchronous=NORMAL");
+    RetryWhileBusy(std::string("BEGIN IMMEDIATE;") + kSchema + "COMMIT;");
   } catch (const std::exception& e) {
     sqlite3_close(db_);
     db_ = nullptr;
@@ -158,6 +163,24 @@ void Cache::Exec(const std::string& sql) {
     std::string why = err ? err : "unknown error";
     sqlite3_free(err);
     throw std::runtime_error("cache index: " + why);
+  }
+}
+
+void Cache::RetryWhileBusy(const std::string& sql) {
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  for (int attempt = 0;; ++attempt) {
+    char* err = nullptr;
+    const int rc = sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err);
+    if (rc == SQLITE_OK) return;
+    std::string why = err ? err : sqlite3_errstr(rc);
+    sqlite3_free(err);
+    if (!sqlite3_get_autocommit(db_)) Rollback();  // a transaction left open by the failure
+    const int primary = rc & 0xFF;
+    if ((primary != SQLITE_BUSY && primary != SQLITE_LOCKED) ||
+        std::chrono::steady_clock::now() > give_up)
+      throw std::runtime_error("cache index: " + why);
+    // Back off 1, 2, 4 ... 64 ms (then 64 ms each time): the other run's set-up takes a few ms.
+    std::this_thread::sleep_for(std::chrono::milliseconds(1 << std::min(attempt, 6)));
   }
 }
 

@@ -83,6 +83,8 @@ class Cache {
   static bool ClaimIsStale(const ClaimInfo& claim);
 
  private:
+  // Exec, retried while SQLite answers SQLITE_BUSY or SQLITE_LOCKED (up to 30 s).
+  void RetryWhileBusy(const std::string& sql);
   void Exec(const std::string& sql);
   void Begin(bool immediate);
   void Commit();
