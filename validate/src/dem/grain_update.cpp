@@ -43,7 +43,10 @@ __attribute__((always_inline)) inline void IntegrateLoop(const Integration& u, i
   const double dt = u.dt_s, limit2 = u.moved_limit2_m2;
   double max_k = max_k_over_m;
   int any_moved = 0;
-#pragma omp simd reduction(max : max_k) reduction(| : any_moved)
+  // One grain after the other: GCC's vectorisation of this loop emulates the records' strided
+  // loads and stores with scalar moves (pass 3 +25% on AVX-512, +18 to +26% on AVX2 against the
+  // scalar loop); the AVX-512 clone has its own transposing loop and runs this for its tail.
+#pragma omp simd safelen(1)
   for (int c = i_begin; c < i_end; ++c) {
     const double* sum = sums + kSumFields * static_cast<std::ptrdiff_t>(c - i_begin);
     double* pc = position + 4 * static_cast<std::ptrdiff_t>(c);
@@ -62,15 +65,12 @@ __attribute__((always_inline)) inline void IntegrateLoop(const Integration& u, i
       const double vx = mc[kVx] + dt * inv_mass * force_x;
       const double vy = mc[kVy] + dt * inv_mass * force_y;
       const double vz = mc[kVz] + dt * inv_mass * force_z;
-      // Every field written back (the unchanged ones too), so that the record is one group of
-      // stores the vectoriser can interleave.
-      mc[kVx] = vx, mc[kVy] = vy, mc[kVz] = vz, mc[kInvMass] = inv_mass;
+      mc[kVx] = vx, mc[kVy] = vy, mc[kVz] = vz;
       mc[kWx] = mc[kWx] + dt * inv_inertia * torque_x;
       mc[kWy] = mc[kWy] + dt * inv_inertia * torque_y;
       mc[kWz] = mc[kWz] + dt * inv_inertia * torque_z;
-      mc[kInvInertia] = inv_inertia;
       const double x = pc[kX] + dt * vx, y = pc[kY] + dt * vy, z = pc[kZ] + dt * vz;
-      pc[kX] = x, pc[kY] = y, pc[kZ] = z, pc[kRadius] = rc;
+      pc[kX] = x, pc[kY] = y, pc[kZ] = z;
       const double dx = x - x0[c], dy = y - y0[c], dz = z - z0[c];
       any_moved |= dx * dx + dy * dy + dz * dz > limit2 ? 1 : 0;
     }
