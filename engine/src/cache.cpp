@@ -157,23 +157,25 @@ Cache::~Cache() {
   if (db_) sqlite3_close(db_);
 }
 
-void Cache::Exec(const std::string& sql) {
+int Cache::TryExec(const std::string& sql, std::string& why) {
   char* err = nullptr;
-  if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err) != SQLITE_OK) {
-    std::string why = err ? err : "unknown error";
-    sqlite3_free(err);
-    throw std::runtime_error("cache index: " + why);
-  }
+  const int rc = sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err);
+  if (rc != SQLITE_OK) why = err ? err : sqlite3_errstr(rc);
+  sqlite3_free(err);
+  return rc;
+}
+
+void Cache::Exec(const std::string& sql) {
+  std::string why;
+  if (TryExec(sql, why) != SQLITE_OK) throw std::runtime_error("cache index: " + why);
 }
 
 void Cache::RetryWhileBusy(const std::string& sql) {
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
   for (int attempt = 0;; ++attempt) {
-    char* err = nullptr;
-    const int rc = sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err);
+    std::string why;
+    const int rc = TryExec(sql, why);
     if (rc == SQLITE_OK) return;
-    std::string why = err ? err : sqlite3_errstr(rc);
-    sqlite3_free(err);
     if (!sqlite3_get_autocommit(db_)) Rollback();  // a transaction left open by the failure
     const int primary = rc & 0xFF;
     if ((primary != SQLITE_BUSY && primary != SQLITE_LOCKED) ||

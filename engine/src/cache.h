@@ -83,9 +83,11 @@ class Cache {
   static bool ClaimIsStale(const ClaimInfo& claim);
 
  private:
+  // sqlite3_exec: its result code, and SQLite's message in `why` when not SQLITE_OK.
+  int TryExec(const std::string& sql, std::string& why);
+  void Exec(const std::string& sql);  // TryExec, throwing on failure
   // Exec, retried while SQLite answers SQLITE_BUSY or SQLITE_LOCKED (up to 30 s).
   void RetryWhileBusy(const std::string& sql);
-  void Exec(const std::string& sql);
   void Begin(bool immediate);
   void Commit();
   void Rollback();

@@ -1,11 +1,13 @@
 // Pass 3 of the DEM kernel, its loops over every grain of a block: which walls a grain may
 // reach (ScreenWalls) and the update of forces, velocities and positions (IntegrateBlock).
 //
-// Both are one grain per SIMD lane, element by element the operations kernel.cpp's per-grain
-// code did, compiled for AVX-512, AVX2 and baseline x86-64 without FMA contraction, so every
-// variant gives the same bits (tested). As scalar code in kernel.cpp these two loops took about
-// half of pass 3 (the wall tests 26%, the integration 27%; rdtsc, 10^4 grains), most grains
-// being far from every wall and every grain doing the same arithmetic.
+// Both do, element by element, the operations kernel.cpp's per-grain code did, compiled for
+// AVX-512, AVX2 and baseline x86-64 without FMA contraction, so every variant gives the same
+// bits (tested): on AVX-512 8 grains at a time with their records transposed; elsewhere the
+// screen as GCC vectorises it and the update one grain after the other (grain_update.cpp). As
+// scalar code in kernel.cpp these two loops took about half of pass 3 (the wall tests 26%, the
+// integration 27%; rdtsc, 10^4 grains), most grains being far from every wall and every grain doing
+// the same arithmetic.
 #pragma once
 
 #include <cstdint>
