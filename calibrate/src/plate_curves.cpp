@@ -26,6 +26,10 @@ void PlateCurves::Write(engine::ArtifactWriter& out) const {
   for (std::size_t s = 0; s < n; ++s) valid_i[s] = step_valid[s] ? 1 : 0;
   out.WriteInts("plate_present", present_i, {kPlates});
   out.WriteInts("step_valid", valid_i, {n});
+  MPDEM_ASSERT(step_phase.empty() || step_phase.size() == n, "step_phase must be empty or [steps]");
+  std::vector<std::int64_t> phase_i(n, 0);
+  for (std::size_t s = 0; s < step_phase.size(); ++s) phase_i[s] = step_phase[s];
+  out.WriteInts("step_phase", phase_i, {n});
   out.WriteDoubles("plate_rate", rate, {kPlates});
   out.SetAttribute("", "radius_m", radius_m);
   out.SetAttribute("", "youngs_modulus_Pa", youngs_modulus_Pa);
@@ -57,6 +61,15 @@ PlateCurves PlateCurves::Read(const engine::ArtifactReader& in) {
   for (int a = 0; a < kPlates; ++a) c.present[a] = present[a] != 0;
   c.step_valid.resize(n);
   for (std::size_t s = 0; s < n; ++s) c.step_valid[s] = valid[s] != 0;
+  if (in.Has("step_phase")) {
+    const auto phase = in.ReadInts("step_phase");
+    if (phase.size() != n) throw TaskError(where + ": step_phase must be [steps]");
+    c.step_phase.resize(n);
+    for (std::size_t s = 0; s < n; ++s) {
+      if (phase[s] != 0 && phase[s] != 1) throw TaskError(where + ": step_phase must be 0 (loading) or 1 (unloading)");
+      c.step_phase[s] = static_cast<int>(phase[s]);
+    }
+  }
   c.rate.fill(std::numeric_limits<double>::quiet_NaN());
   if (in.Has("plate_rate")) {
     const auto rate = in.ReadDoubles("plate_rate");

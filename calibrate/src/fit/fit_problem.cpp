@@ -276,7 +276,7 @@ Problem BuildProblem(const std::vector<PlateCurves>& curves, const FitOptions& o
     if (c.contacts.empty()) throw TaskError("case " + c.name + ": no plate is present");
     std::vector<int> valid;
     for (int s = 0; s < in.steps(); ++s)
-      if (in.step_valid[s]) valid.push_back(s);
+      if (in.step_valid[s] && in.loading(s)) valid.push_back(s);  // the law's loading branch
     // Plates whose distances coincide at every valid step form a group (tolerance 1e-6 R,
     // for curves imported through text).
     const double tol = 1e-6 * in.radius_m;

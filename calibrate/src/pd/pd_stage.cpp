@@ -28,6 +28,11 @@ struct PdStageOptions {
   double density_kg_per_m3 = 1560.0;   // metadata for the DEM (the solve is quasi-static)
   double yield_stress_Pa = 190e6;      // von Mises; 0: elastic
   std::optional<double> critical_stretch;  // nullopt: no fracture
+  pd::Dilatation dilatation = pd::LpsMaterial{}.dilatation;
+  double stabilization = pd::LpsMaterial{}.stabilization;  // gamma of the non-affine stabilisation
+  std::optional<double> crush_pressure_Pa;     // nullopt: solid grain (no porous crush)
+  double crush_hardening_Pa = 1e9;
+  double porosity = 0.2;
   Json loading_case = "triaxial";
   pd::PlateRunOptions run;
 };
@@ -69,6 +74,22 @@ const engine::ParamTable<PdStageOptions>& PdParams() {
       .Add("critical_stretch", &O::critical_stretch,
            {.unit = "1", .minimum = 0.0, .exclusive_minimum = true,
             .doc = "bond breaks beyond this stretch; null = no fracture"})
+      .AddEnum("dilatation", &O::dilatation, {pd::Dilatation::kFinite, pd::Dilatation::kLinear}, &pd::ToString,
+               {.doc = "finite: dilatation exact for finite uniform strain and blind to simple shear (stable "
+                       "when confined); linear: Silling's LPS dilatation (LAMMPS peri/lps)"})
+      .Add("stabilization", &O::stabilization,
+           {.unit = "1", .minimum = 0.0, .maximum = 10.0,
+            .doc = "gamma of the non-affine stabilisation, G = gamma alpha (p/mu)^2; 0 = off (the lattice "
+                   "of a confined grain then fails beyond a few GPa)"})
+      .Add("crush_pressure_Pa", &O::crush_pressure_Pa,
+           {.unit = "Pa", .minimum = 0.0, .exclusive_minimum = true,
+            .doc = "porous grain: pressure at which pores start to close; null = solid grain"})
+      .Add("crush_hardening_Pa", &O::crush_hardening_Pa,
+           {.unit = "Pa", .minimum = 0.0,
+            .doc = "porous grain: rise of the crush pressure per unit plastic volume strain"})
+      .Add("porosity", &O::porosity,
+           {.unit = "1", .minimum = 0.0, .maximum = 0.9, .exclusive_minimum = true,
+            .doc = "porous grain: pore volume fraction, the most the crush can compact"})
       .Add("case", &O::loading_case,
            {.doc = "loading case: \"uniaxial\", \"triaxial\", \"ratio:L\" or 12 plate rates (null = absent)",
             .type = ParamType::kAny})
@@ -83,7 +104,12 @@ const engine::ParamTable<PdStageOptions>& PdParams() {
            {.minimum = 1, .doc = "relaxation iterations per load step before the step counts as unconverged"})
       .Add("collapse_bond_ratio", &O::run, &R::collapse_bond_ratio,
            {.unit = "1", .minimum = 0.0, .maximum = 1.0,
-            .doc = "collapse when a bond's projected length falls below this fraction"});
+            .doc = "collapse when a bond's projected length falls below this fraction"})
+      .Add("pressure_cap_Pa", &O::run, &R::pressure_cap_Pa,
+           {.unit = "Pa", .minimum = 0.0, .exclusive_minimum = true,
+            .doc = "loading ends when the grain's mean pressure (virial of the plate forces) reaches this"})
+      .Add("unload", &O::run, &R::unload,
+           {.doc = "after loading, retract the plates until none carries force (unloading branch, residual strain)"});
   return *table;
 }
 
@@ -103,24 +129,39 @@ PdSetup Setup(const Json& p) {
   s.material.shear_modulus_Pa = o.youngs_modulus_Pa / (2.0 * (1.0 + o.poisson_ratio));
   s.material.yield_stress_Pa = o.yield_stress_Pa;
   s.material.critical_stretch = o.critical_stretch.value_or(0.0);
+  s.material.dilatation = o.dilatation;
+  s.material.stabilization = o.stabilization;
+  if (o.crush_pressure_Pa) {
+    s.material.crush_pressure_Pa = *o.crush_pressure_Pa;
+    s.material.crush_hardening_Pa = o.crush_hardening_Pa;
+    s.material.porosity = o.porosity;
+  }
   s.run = o.run;
   s.run.loading = ParseLoadingCase(o.loading_case, "case");
   if (auto msg = s.run.Validate()) throw UserError(*msg);
+  if (o.crush_pressure_Pa && *o.crush_pressure_Pa >= o.run.pressure_cap_Pa) {
+    std::ostringstream m;
+    m << "crush_pressure_Pa: " << *o.crush_pressure_Pa << " is not below pressure_cap_Pa " << o.run.pressure_cap_Pa
+      << ": loading stops at the cap, so the pores would never start to close";
+    throw UserError(m.str());
+  }
   return s;
 }
 
 class PlateConfinementStage final : public engine::StageKind {
  public:
   std::string name() const override { return "pd.plate_confinement"; }
-  // 3: the summary lists the task's warnings (collapse, unconverged steps), so that the
-  // report shows them; results otherwise as version 2.
-  int version() const override { return 3; }
+  // 4: finite dilatation and non-affine stabilisation by default (no lattice collapse when
+  // confined), the pressure cap, unloading, the porous crush; curves carry the step phase.
+  int version() const override { return 4; }
   std::string doc() const override {
-    return "Peridynamic single grain (linear peridynamic solid, Mitchell plasticity, optional "
-           "critical-stretch fracture) squeezed quasi-statically by up to 12 rigid frictionless "
-           "plates along the dodecahedron face normals; adaptive dynamic relaxation per load step, "
-           "stiff-penalty plate contact (1000 x c_S h^3/delta), rigid-mode removal. Writes plate force vs distance per plate "
-           "(PlateCurves schema), energies, solver statistics and the final nodes.";
+    return "Peridynamic single grain (linear peridynamic solid with finite dilatation and non-affine "
+           "stabilisation, Mitchell plasticity, optional porous crush and critical-stretch fracture) "
+           "squeezed quasi-statically by up to 12 rigid frictionless plates along the dodecahedron face "
+           "normals, up to max_strain or the pressure cap, optionally unloaded; adaptive dynamic "
+           "relaxation per load step, stiff-penalty plate contact (1000 x c_S h^3/delta), rigid-mode "
+           "removal. Writes plate force vs distance per plate (PlateCurves schema, loading and "
+           "unloading apart), mean pressure, energies, solver statistics and the final nodes.";
   }
   std::vector<ParamSpec> params() const override { return PdParams().Specs(); }
   std::vector<engine::InputSpec> inputs() const override { return {}; }
@@ -163,6 +204,7 @@ class PlateConfinementStage final : public engine::StageKind {
     curves.distance_m = r.plate_distance_m;
     curves.force_N = r.plate_force_N;
     curves.step_valid = r.valid;
+    curves.step_phase.assign(r.phase.begin(), r.phase.end());
     curves.Write(out);
 
     const auto steps = static_cast<std::size_t>(r.steps);
@@ -179,6 +221,10 @@ class PlateConfinementStage final : public engine::StageKind {
     std::vector<std::int64_t> conv(steps);
     for (std::size_t k = 0; k < steps; ++k) conv[k] = r.converged[k] ? 1 : 0;
     out.WriteInts("converged", conv, {steps});
+    out.WriteDoubles("mean_pressure_Pa", r.mean_pressure_Pa, {steps});
+    out.WriteDoubles("grain_volume_m3", r.grain_volume_m3, {steps});
+    out.WriteDoubles("residual_strain", std::vector<double>(r.residual_strain.begin(), r.residual_strain.end()),
+                     {static_cast<std::size_t>(kPlates)});
     const auto n = static_cast<std::size_t>(grain.nodes);
     out.WriteDoubles("nodes/position_m", r.position_m, {n, 3});
     out.WriteDoubles("nodes/displacement_m", r.displacement_m, {n, 3});
@@ -206,8 +252,23 @@ class PlateConfinementStage final : public engine::StageKind {
                     {"unconverged_steps", r.unconverged_steps},
                     {"energy_balance_error", r.energy_balance_error},
                     {"max_rotation_deg", r.max_rotation_deg},
-                    {"collapsed_at_strain", nullptr}};
+                    {"collapsed_at_strain", nullptr},
+                    {"pressure_cap_at_strain", nullptr},
+                    {"max_mean_pressure_Pa", 0.0}};
     if (r.collapsed_at_strain) summary["collapsed_at_strain"] = *r.collapsed_at_strain;
+    if (r.pressure_cap_at_strain) summary["pressure_cap_at_strain"] = *r.pressure_cap_at_strain;
+    for (int k = 0; k < r.steps; ++k)
+      if (r.valid[k]) summary["max_mean_pressure_Pa"] = std::max(summary["max_mean_pressure_Pa"].get<double>(), r.mean_pressure_Pa[k]);
+    if (run.unload) {
+      Json residual = Json::array();
+      for (int a = 0; a < kPlates; ++a)
+        residual.push_back(std::isnan(r.residual_strain[a]) ? Json(nullptr) : Json(r.residual_strain[a]));
+      summary["unloaded"] = r.unloaded;
+      summary["residual_strain"] = residual;
+      int loading_steps = 0;
+      for (int ph : r.phase) loading_steps += ph == 0 ? 1 : 0;
+      summary["loading_steps"] = loading_steps;
+    }
     if (r.unconverged_steps > 0)
       ctx.log.Warn(std::to_string(r.unconverged_steps) +
                    " load steps did not reach the tolerance (marked invalid)");

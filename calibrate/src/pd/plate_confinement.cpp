@@ -6,6 +6,7 @@
 #include <sstream>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 
 #include "mpdem/engine/error.h"
 
@@ -129,6 +130,34 @@ void RemoveRigidModes(const Grain& g, const std::vector<double>& y, const std::v
   }
 }
 
+struct GrainState {
+  double volume_m3 = 0.0;
+  double mean_pressure_Pa = 0.0;
+};
+
+// Volume sum_i V_i J_i (J_i = (1 + theta_i/3)^3, exact for a uniform stretch) and the mean
+// pressure of the grain from the virial of the plate forces, p = sum_a F_a (d_a - n_a . ybar) / (3 V):
+// the volume average of -tr(sigma)/3 for any material inside (the forces act on the grain's
+// surface at the plate planes d_a; ybar is the volume-weighted centre).
+GrainState MeanPressure(const Grain& g, const std::vector<double>& theta, const std::vector<double>& y,
+                        const Plates& p, const std::array<double, kPlates>& d,
+                        const std::array<double, kPlates>& reaction) {
+  GrainState st;
+  double c[3] = {0.0, 0.0, 0.0}, v0 = 0.0;
+  for (int i = 0; i < g.nodes; ++i) {
+    const double j = 1.0 + theta[i] / 3.0;
+    st.volume_m3 += g.volume_m3[i] * j * j * j;
+    v0 += g.volume_m3[i];
+    for (int k = 0; k < 3; ++k) c[k] += g.volume_m3[i] * y[3 * i + k];
+  }
+  for (double& ck : c) ck /= v0;
+  double virial = 0.0;
+  for (int a = 0; a < kPlates; ++a)
+    if (p.present[a]) virial += reaction[a] * (d[a] - Dot(p.normal[a], c));
+  st.mean_pressure_Pa = virial / (3.0 * st.volume_m3);
+  return st;
+}
+
 }  // namespace
 
 std::optional<std::string> PlateRunOptions::Validate() const {
@@ -141,9 +170,78 @@ std::optional<std::string> PlateRunOptions::Validate() const {
     m << "tolerance: " << tolerance << " must be in (0, 1)";
   else if (max_iterations < 1)
     m << "max_iterations: " << max_iterations << " must be >= 1";
+  else if (!(pressure_cap_Pa > 0.0))
+    m << "pressure_cap_Pa: " << pressure_cap_Pa << " must be > 0";
+  else if (loading.max_rate() * max_strain >= 0.9)
+    m << "max_strain: " << max_strain << " moves the fastest plate of case " << loading.name << " (rate "
+      << loading.max_rate() << ") by " << loading.max_rate() * max_strain
+      << " R; plates must stay outside 0.1 R of the centre (max_strain x rate < 0.9)";
+  else if (auto why = UnloadProblem())
+    m << *why;
   else
     return std::nullopt;
   return m.str();
+}
+
+std::optional<std::string> PlateRunOptions::UnloadProblem() const {
+  if (!unload) return std::nullopt;
+  const auto& normals = PlateNormals();
+  for (int a = 0; a < kPlates; ++a) {
+    if (!loading.present[a] || !(loading.rate[a] > 0.0)) continue;
+    bool opposed = false;
+    for (int b = 0; b < kPlates; ++b) {
+      const Vec3& na = normals[a];
+      const Vec3& nb = normals[b];
+      if (loading.present[b] && na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2] < -1e-9) opposed = true;
+    }
+    if (!opposed)
+      return "unload: case " + loading.name + " moves plate " + std::to_string(a) +
+             " but no present plate opposes it: the grain is pushed away, no plate touches it, and "
+             "there is nothing to unload";
+  }
+  return std::nullopt;
+}
+
+// Edge a from the inradius r = (a/2) sqrt(5/2 + 11 sqrt5 / 10); V = (15 + 7 sqrt5)/4 a^3 and a
+// face (1/4) sqrt(25 + 10 sqrt5) a^2.
+double DodecahedronVolume(double r) {
+  const double s5 = std::sqrt(5.0);
+  const double a = 2.0 * r / std::sqrt(2.5 + 1.1 * s5);
+  return (15.0 + 7.0 * s5) / 4.0 * a * a * a;
+}
+
+double DodecahedronFaceArea(double r) {
+  const double s5 = std::sqrt(5.0);
+  const double a = 2.0 * r / std::sqrt(2.5 + 1.1 * s5);
+  return 0.25 * std::sqrt(25.0 + 10.0 * s5) * a * a;
+}
+
+double UniformCompressionPressure(const Grain& g, const LpsMaterial& material, double volume_ratio, int steps,
+                                  int threads) {
+  MPDEM_ASSERT(volume_ratio > 0.0 && steps >= 1, "volume ratio must be > 0 and steps >= 1");
+  LpsKernel kernel(g, material);
+  double v0 = 0.0;
+  for (double v : g.volume_m3) v0 += v;
+  auto scaled = [&](double lambda) {
+    std::vector<double> y(g.position_m);
+    for (double& c : y) c *= lambda;
+    return y;
+  };
+  const double target = std::cbrt(volume_ratio);
+  std::vector<double> y, force(3 * g.nodes);
+  for (int s = 1; s <= steps; ++s) {
+    y = scaled(1.0 + (target - 1.0) * s / steps);
+    kernel.BuildShortRangePairs(y, 2.0 * g.spacing_m);
+    kernel.ComputeForce(y, force, threads);
+    kernel.CommitPlastic(y, threads);
+  }
+  const double h = 1e-4 * std::abs(1.0 - target) + 1e-7;
+  auto energy = [&](double lambda) {
+    const LpsEnergies e = kernel.Energies(scaled(lambda), threads);
+    return e.strain_J + e.repulsion_J + e.dissipation_J;
+  };
+  const double dv = v0 * (std::pow(target + h, 3) - std::pow(target - h, 3));
+  return -(energy(target + h) - energy(target - h)) / dv;
 }
 
 double NetRotationDeg(const Grain& g, const std::vector<double>& y) {
@@ -233,21 +331,24 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       accel(3 * n), accel_old(3 * n);
   const double travel_per_step = o.max_strain * R / o.steps;
   const double force_floor = 1e-9 * material.bulk_modulus_Pa * g.spacing_m * g.spacing_m;
-  std::array<double, kPlates> force_prev{};
+  std::array<double, kPlates> force_prev{}, d_prev = out.initial_distance_m;
   double work = 0.0, dissipation = 0.0;
   int consecutive_stalls = 0;
   constexpr double kStallResidual = 100.0;
+  out.residual_strain.fill(std::numeric_limits<double>::quiet_NaN());
+  double peak_force = 0.0;  // largest plate force so far
 
-  for (int s = 1; s <= o.steps; ++s) {
-    std::array<double, kPlates> d{};
-    for (int a = 0; a < kPlates; ++a) {
-      d[a] = out.initial_distance_m[a] - o.loading.rate[a] * travel_per_step * s;
-      plates.contact_plane[a] = d[a] - rc;
-    }
+  // Solves one load step with the plates at d; records it; returns false when the grain
+  // collapsed (the case ends). `extrapolate`: predict from the last two steps (same direction).
+  auto solve_step = [&](const std::array<double, kPlates>& d, int phase, bool extrapolate) -> bool {
+    const int s = out.steps + 1;
+    for (int a = 0; a < kPlates; ++a) plates.contact_plane[a] = d[a] - rc;
     // Predictor: extrapolate from the last two converged steps, then put penetrating nodes back
     // on their plates, so that a whole increment of contact does not arrive in one iteration.
-    if (s >= 2)
+    if (extrapolate)
       for (int k = 0; k < 3 * n; ++k) y[k] = 2.0 * y_prev[k] - y_prev2[k];
+    else
+      y = y_prev;
     ProjectOnPlates(plates, y, nullptr);
     kernel.BuildShortRangePairs(y, 2.0 * g.spacing_m);
     // Nodes within 2h of a plate may touch it during the step: they carry the penalty mass
@@ -285,6 +386,9 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
         for (int c = 0; c < 3; ++c) norm2 += (force[3 * i + c] * g.volume_m3[i]) * (force[3 * i + c] * g.volume_m3[i]);
       for (int a = 0; a < kPlates; ++a)
         if (plates.present[a]) scale = std::max(scale, std::abs(reaction[a]));
+      // Unloading towards zero force: the residual is measured against 1% of the largest
+      // force of the loading, else the last steps would chase a vanishing scale.
+      if (phase == 1) scale = std::max(scale, 0.01 * peak_force);
       residual = std::sqrt(norm2) / scale;
       if (residual < o.tolerance) {
         converged = true;
@@ -345,10 +449,10 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     const LpsEnergies energies = kernel.Energies(y, o.threads);
     double penalty_energy = 0.0;
     AddPlatePenalty(plates, g, y, penalty, force, &penalty_energy);
+    // Work of the plates on the grain: trapezoidal force times inward travel of the step.
     double step_work = 0.0;
     for (int a = 0; a < kPlates; ++a)
-      if (plates.present[a])
-        step_work += 0.5 * (force_prev[a] + reaction[a]) * o.loading.rate[a] * travel_per_step;
+      if (plates.present[a]) step_work += 0.5 * (force_prev[a] + reaction[a]) * (d_prev[a] - d[a]);
     // Plastic state is committed only at converged steps (docs/design.md §3.3); an unconverged or
     // collapsed step reports its trial dissipation without committing it, so that the next
     // commit (from the last committed state) counts that increment once.
@@ -357,6 +461,9 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     work += step_work;
     dissipation += step_dissipation;
     force_prev = reaction;
+    d_prev = d;
+    for (int a = 0; a < kPlates; ++a)
+      if (plates.present[a]) peak_force = std::max(peak_force, reaction[a]);
 
     const auto damage = kernel.NodeDamage();
     double damaged = 0.0, vol = 0.0;
@@ -370,12 +477,19 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
         if (plates.present[a])
           penetration = std::max(penetration, Dot(plates.normal[a], &y[3 * i]) - plates.contact_plane[a]);
     out.max_penetration_m = std::max(out.max_penetration_m == 0.0 ? -1e300 : out.max_penetration_m, penetration);
+    const GrainState state = MeanPressure(g, kernel.theta(), y, plates, d, reaction);
 
     for (int a = 0; a < kPlates; ++a) {
       out.plate_distance_m.push_back(R - (out.initial_distance_m[a] - d[a]));
       out.plate_force_N.push_back(plates.present[a] ? reaction[a] : 0.0);
     }
-    out.strain.push_back(o.loading.max_rate() * travel_per_step * s / R);
+    double strain = 0.0;  // largest plate travel / R
+    for (int a = 0; a < kPlates; ++a)
+      if (plates.present[a]) strain = std::max(strain, (out.initial_distance_m[a] - d[a]) / R);
+    out.strain.push_back(strain);
+    out.phase.push_back(phase);
+    out.mean_pressure_Pa.push_back(state.mean_pressure_Pa);
+    out.grain_volume_m3.push_back(state.volume_m3);
     // Node-node repulsion is internal to the grain: it counts as strain energy.
     out.strain_energy_J.push_back(energies.strain_J + energies.repulsion_J);
     out.plastic_dissipation_J.push_back(commit ? dissipation : dissipation + energies.dissipation_J);
@@ -391,16 +505,16 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     out.steps = s;
     {
       std::ostringstream m;
-      m << "step " << s << "/" << o.steps << " strain " << out.strain.back() << ": " << it
+      m << (phase == 0 ? "load" : "unload") << " step " << s << " strain " << strain << ": " << it
         << " iterations, residual " << residual << ", max plate force "
-        << *std::max_element(reaction.begin(), reaction.end()) << " N, rotation "
-        << out.rotation_deg.back() << " deg";
+        << *std::max_element(reaction.begin(), reaction.end()) << " N, mean pressure "
+        << state.mean_pressure_Pa << " Pa, rotation " << out.rotation_deg.back() << " deg";
       say("info", m.str());
     }
     if (!converged) {
       ++out.unconverged_steps;
       std::ostringstream m;
-      m << "step " << s << " (strain " << out.strain.back() << ") did not converge in " << it
+      m << "step " << s << " (strain " << strain << ") did not converge in " << it
         << " iterations" << (stalled ? " (stalled)" : "") << ": residual " << residual << " > tolerance " << o.tolerance;
       say("warning", m.str());
     }
@@ -413,15 +527,92 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
         }
       out.collapsed_at_strain = last_valid;
       std::ostringstream m;
-      m << "grain collapsed at step " << s << " (strain " << out.strain.back()
+      m << "grain collapsed at step " << s << " (strain " << strain
         << "): smallest bond ratio " << ratio << (converged ? "" : stalled ? ", relaxation stalled" : ", unconverged")
         << "; the case ends at strain " << last_valid;
       say("warning", m.str());
-      break;
+      return false;
     }
     y_prev2 = y_prev;
     y_prev = y;
-    say("progress", std::to_string(static_cast<double>(s) / o.steps));
+    return true;
+  };
+
+  // Loading: the plates move inward by rate_a * travel per step, up to max_strain or until
+  // the mean pressure reaches the cap.
+  bool alive = true;
+  std::array<double, kPlates> d{};
+  for (int s = 1; s <= o.steps && alive; ++s) {
+    for (int a = 0; a < kPlates; ++a) d[a] = out.initial_distance_m[a] - o.loading.rate[a] * travel_per_step * s;
+    alive = solve_step(d, 0, s >= 2);
+    if (alive && out.mean_pressure_Pa.back() >= o.pressure_cap_Pa) {
+      out.pressure_cap_at_strain = out.strain.back();
+      std::ostringstream m;
+      m << "mean pressure " << out.mean_pressure_Pa.back() << " Pa reached the cap " << o.pressure_cap_Pa
+        << " Pa at strain " << out.strain.back() << ": loading ends there";
+      say("info", m.str());
+    }
+    if (out.pressure_cap_at_strain) break;
+    if (alive) say("progress", std::to_string(static_cast<double>(s) / (o.unload ? 2 * o.steps : o.steps)));
+  }
+  const int loading_steps = out.steps;
+
+  // Unloading: the moving plates retract at their loading rates; once none of them carries
+  // force, plates that did not move (rate 0, e.g. the walls of ratio:0) retract at the
+  // largest rate. Each plate's residual strain is where its force reached zero (linear
+  // between the steps).
+  if (o.unload && alive) {
+    auto force_of = [&](int step, int a) { return out.plate_force_N[step * kPlates + a]; };
+    double peak = 0.0;
+    for (int k = 0; k < loading_steps; ++k)
+      for (int a = 0; a < kPlates; ++a) peak = std::max(peak, force_of(k, a));
+    const double zero = std::max(force_floor, 1e-6 * peak);
+    std::array<bool, kPlates> released{};
+    for (int a = 0; a < kPlates; ++a) released[a] = !plates.present[a] || force_prev[a] <= zero;
+    bool walls_move = false;
+    const int max_unload_steps = 2 * loading_steps + 2;
+    for (int u = 1; u <= max_unload_steps && alive; ++u) {
+      bool moving_free = true;
+      for (int a = 0; a < kPlates; ++a)
+        if (plates.present[a] && o.loading.rate[a] > 0.0 && force_prev[a] > zero) moving_free = false;
+      walls_move = walls_move || moving_free;
+      for (int a = 0; a < kPlates; ++a) {
+        if (!plates.present[a]) continue;
+        const double rate = o.loading.rate[a] > 0.0 ? o.loading.rate[a] : (walls_move ? o.loading.max_rate() : 0.0);
+        // A plate stops once it is free of force: it does not fly away from the grain.
+        if (!released[a]) d[a] += rate * travel_per_step;
+      }
+      alive = solve_step(d, 1, u >= 2);
+      if (!alive) break;
+      const int k = out.steps - 1;
+      bool all_free = true;
+      for (int a = 0; a < kPlates; ++a) {
+        if (released[a]) continue;
+        const double f = force_of(k, a);
+        if (f <= zero) {
+          released[a] = true;
+          // The force is zero at u1 once the grain has left the plate, so where it reached zero
+          // lies between u0 and u1: extrapolate the last two loaded points, clamped to [u0, u1].
+          auto u_of = [&](int step) { return out.plate_distance_m[step * kPlates + a]; };
+          const double u0 = u_of(k - 1), u1 = u_of(k), f0 = force_of(k - 1, a);
+          double at = u1;
+          if (k >= 2 && force_of(k - 2, a) > f0 && f0 > zero)
+            at = u0 + (u0 - u_of(k - 2)) * f0 / (force_of(k - 2, a) - f0);
+          at = std::clamp(at, std::min(u0, u1), std::max(u0, u1));
+          out.residual_strain[a] = (R - at) / R;
+        } else {
+          all_free = false;
+        }
+      }
+      say("progress", std::to_string(std::min(1.0, 0.5 + 0.5 * u / static_cast<double>(loading_steps))));
+      if (all_free) {
+        out.unloaded = true;
+        break;
+      }
+    }
+    if (alive && !out.unloaded)
+      say("warning", "unloading ended after " + std::to_string(out.steps - loading_steps) +
+                         " steps with plates still carrying force");
   }
 
   // Energy balance and headline figures over the valid steps.

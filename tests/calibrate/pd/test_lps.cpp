@@ -193,11 +193,17 @@ double VonMises(const std::array<double, 9>& s) {
   return std::sqrt(3 * j2);
 }
 
+// Mitchell's closed form is for the linear dilatation: with the finite one, the bond force of the
+// pressure carries c^4 = (|xi|/|Y|)^4, so under the shear below (9% strain, 70 MPa pressure)
+// the reference-configuration stress summed from the force state gains a deviatoric part of
+// about 4 p gamma (the nominal, not the Cauchy, stress), 10% of the yield stress.
 TEST(LpsPlasticity, BeyondYieldInteriorNodesSitOnTheYieldSurface) {
   for (const Influence infl : {Influence::kOne, Influence::kInverseLength}) {
     Block b = MakeBlock(infl, true);
     const double yield = 190e6;
-    LpsKernel kernel(b.grain, Material(yield));
+    LpsMaterial linear = Material(yield);
+    linear.dilatation = Dilatation::kLinear;
+    LpsKernel kernel(b.grain, linear);
     // Pure shear E_xy = gamma/2; elastic von Mises would be sqrt(3) mu gamma.
     const double gamma_yield = yield / (std::sqrt(3.0) * kMu);
     for (const double factor : {0.5, 3.0}) {
@@ -248,7 +254,12 @@ TEST(LpsPlasticity, ExpandedTrialNormMatchesTheDirectSum) {
     o.partial_volume = true;
     o.lattice_perturbation = 0.1;
     const Grain g = BuildGrain(o);
-    LpsKernel kernel(g, Material(190e6));
+    // Linear dilatation, no stabilisation: the volumetric part subtracted below is then exactly
+    // 3k theta/m omega |xi| (the trial-norm sums of pass 1 are the same code either way).
+    LpsMaterial linear = Material(190e6);
+    linear.dilatation = Dilatation::kLinear;
+    linear.stabilization = 0.0;
+    LpsKernel kernel(g, linear);
     std::vector<double> y(g.position_m), f(y.size());
     for (std::size_t k = 0; k < y.size(); ++k) y[k] *= 1.0 - 0.02 * std::sin(5e3 * y[k] + static_cast<double>(k % 3));
     kernel.ComputeForce(y, f, 1);

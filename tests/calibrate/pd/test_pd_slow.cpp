@@ -121,5 +121,96 @@ TEST(PdConvergence, PlateForceConvergesWithNodesAcross) {
   }
 }
 
+// The confined regime (docs/design.md §3.5): once the grain fills the dodecahedron of the plates
+// (from eps ~ 0.09), the triaxial plate force is the grain's pressure at the cell volume times
+// the face area, F = p(V) A, V = 5.5503 r^3, A = 1.3876 r^2, r = R (1 - eps), where p(V) is the
+// same PD grain's pressure under uniform compression: within 10% at eps 0.15 and 0.2, elastic
+// and plastic, at the default resolution (MPDEM_PD_CONVERGENCE_N overrides). Not met yet: the
+// discrete grain is stiffer in confinement than in uniform compression (its surface shell is
+// compressed about twice as much as the interior, and the stabilisation adds stiffness with
+// p^2); at n = 12, F / (p A) is 1.44-1.64 (docs/design.md §3.5).
+TEST(PdHighStrain, ConfinedTriaxialForceIsPressureTimesFaceArea) {
+  GrainOptions go;
+  if (const char* n_env = std::getenv("MPDEM_PD_CONVERGENCE_N")) go.nodes_across = std::atoi(n_env);
+  const Grain g = BuildGrain(go);
+  double v0 = 0.0;
+  for (double v : g.volume_m3) v0 += v;
+  for (const double yield : {0.0, 190e6}) {
+    PlateRunOptions o;
+    o.loading = ParseLoadingCase("triaxial");
+    o.max_strain = 0.2;
+    o.steps = 16;
+    o.pressure_cap_Pa = 1e15;
+    o.threads = 2;
+    LpsMaterial m;
+    m.bulk_modulus_Pa = kE / (3 * (1 - 2 * kNu));
+    m.shear_modulus_Pa = kE / (2 * (1 + kNu));
+    m.yield_stress_Pa = yield;
+    const auto r = RunPlateConfinement(g, m, o);
+    ASSERT_EQ(r.steps, 16);
+    ASSERT_FALSE(r.collapsed_at_strain.has_value());
+    for (const int k : {11, 15}) {  // eps 0.15 and 0.2
+      ASSERT_TRUE(r.valid[k]);
+      const double inradius = g.radius_m * (1.0 - r.strain[k]);
+      const double p = UniformCompressionPressure(g, m, DodecahedronVolume(inradius) / v0);
+      double force = 0.0;
+      for (int a = 0; a < kPlates; ++a) force += r.plate_force_N[k * kPlates + a] / kPlates;
+      const double ratio = force / (p * DodecahedronFaceArea(inradius));
+      std::printf("[ confined n=%d yield %.0f MPa ] eps %.4f  p(V) %.3f GPa  F/(p A) %.3f  virial p %.3f GPa\n",
+                  go.nodes_across, yield * 1e-6, r.strain[k], p * 1e-9, ratio, r.mean_pressure_Pa[k] * 1e-9);
+      EXPECT_NEAR(ratio, 1.0, 0.1) << "eps " << r.strain[k] << " yield " << yield;
+    }
+  }
+}
+
+// Every default loading case, elastic and plastic, at the default resolution reaches
+// max_strain 0.3 or the pressure cap with every step converged and no collapse
+// (docs/design.md §3.5). MPDEM_PD_CONVERGENCE_CASES, MPDEM_PD_CONVERGENCE_N (one value) and
+// MPDEM_PD_THREADS select as above; MPDEM_PD_YIELDS="0 190e6" the materials.
+TEST(PdHighStrain, EveryCaseReachesMaxStrainOrTheCapWithoutCollapse) {
+  std::vector<std::string> cases = {"uniaxial", "ratio:0", "ratio:0.25", "ratio:0.5", "triaxial"};
+  if (const char* env = std::getenv("MPDEM_PD_CONVERGENCE_CASES")) {
+    cases.clear();
+    std::istringstream in(env);
+    for (std::string c; in >> c;) cases.push_back(c);
+  }
+  std::vector<double> yields = {0.0, 190e6};
+  if (const char* env = std::getenv("MPDEM_PD_YIELDS")) {
+    yields.clear();
+    std::istringstream in(env);
+    for (double y; in >> y;) yields.push_back(y);
+  }
+  const char* n_env = std::getenv("MPDEM_PD_CONVERGENCE_N");
+  const char* threads_env = std::getenv("MPDEM_PD_THREADS");
+  GrainOptions go;
+  if (n_env) go.nodes_across = std::atoi(n_env);
+  const Grain g = BuildGrain(go);
+  std::printf("| case | yield MPa | n | ends at eps | by | mean p GPa | unconv. | iterations | energy error | wall s |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const double yield : yields)
+    for (const auto& c : cases) {
+      LpsMaterial m;
+      m.bulk_modulus_Pa = kE / (3 * (1 - 2 * kNu));
+      m.shear_modulus_Pa = kE / (2 * (1 + kNu));
+      m.yield_stress_Pa = yield;
+      PlateRunOptions o;
+      o.loading = ParseLoadingCase(c);
+      o.threads = threads_env ? std::atoi(threads_env) : 2;
+      const auto t0 = std::chrono::steady_clock::now();
+      const auto r = RunPlateConfinement(g, m, o);
+      const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      long iters = 0;
+      for (auto it : r.iterations) iters += it;
+      const char* by = r.collapsed_at_strain ? "collapse" : r.pressure_cap_at_strain ? "pressure cap" : "max_strain";
+      std::printf("| %s | %.0f | %d | %.4f | %s | %.2f | %d | %ld | %.1e | %.0f |\n", c.c_str(), yield * 1e-6,
+                  go.nodes_across, r.strain.back(), by, r.mean_pressure_Pa.back() * 1e-9, r.unconverged_steps, iters,
+                  r.energy_balance_error, wall_s);
+      std::fflush(stdout);
+      EXPECT_FALSE(r.collapsed_at_strain.has_value()) << c << " yield " << yield;
+      EXPECT_EQ(r.unconverged_steps, 0) << c << " yield " << yield;
+      EXPECT_TRUE(r.pressure_cap_at_strain.has_value() || r.steps == o.steps) << c;
+    }
+}
+
 }  // namespace
 }  // namespace mpdem::calibrate::pd

@@ -3,6 +3,8 @@
 // identical data at 1 and 2 threads.
 #include <gtest/gtest.h>
 
+#include <cstring>
+
 #include "stages.h"  // calibrate/src: RegisterPdStages alone, independent of the fit
 #include "mpdem/calibrate/plate_curves.h"
 
@@ -87,7 +89,8 @@ TEST(PdStage, ArtifactHoldsCurvesEnergiesAndNodes) {
   for (const char* name : {"plate_distance_m", "plate_force_N", "plate_present", "step_valid", "strain_energy_J",
                            "plastic_dissipation_J", "external_work_J", "contact_energy_J", "iterations", "residual",
                            "damage_fraction", "rotation_deg", "nodes/position_m", "nodes/displacement_m",
-                           "nodes/damage", "nodes/dilatation"})
+                           "nodes/damage", "nodes/dilatation", "step_phase", "mean_pressure_Pa", "grain_volume_m3",
+                           "residual_strain"})
     EXPECT_TRUE(d.count(name)) << name;
   EXPECT_EQ(d.at("plate_force_N").dims, (std::vector<std::size_t>{4, 12}));
   const int nodes = ran->summary["nodes"];
@@ -105,7 +108,43 @@ TEST(PdStage, ArtifactHoldsCurvesEnergiesAndNodes) {
   EXPECT_TRUE(ran->summary["collapsed_at_strain"].is_null());
   EXPECT_GT(ran->summary["max_force_N"].get<double>(), 0.0);
   EXPECT_EQ(std::get<std::string>(ran->artifact.root_attributes().at("source")), "pd");
-  EXPECT_GT(std::get<double>(ran->artifact.root_attributes().at("bulk_modulus_Pa")), 0.0);
+  // The default grain: k = E / (3 (1 - 2 nu)) = 5 GPa / 0.6.
+  EXPECT_DOUBLE_EQ(std::get<double>(ran->artifact.root_attributes().at("bulk_modulus_Pa")), 5e9 / (3.0 * (1.0 - 0.8)));
+  for (std::int64_t phase : d.at("step_phase").i64) EXPECT_EQ(phase, 0);  // no unloading asked
+}
+
+TEST(PdStage, UnloadingRowsArePhaseOneAndTheSummaryHasTheResidualStrain) {
+  engine::Registry registry;
+  const auto& kind = Kind(registry);
+  const Json p = Resolved(kind, {{"nodes_across", 8}, {"steps", 4}, {"max_strain", 0.06}, {"case", "uniaxial"},
+                                 {"unload", true}});
+  const auto ran = RunStage(kind, p, 1);
+  const auto& phase = ran->artifact.datasets().at("step_phase").i64;
+  ASSERT_GT(phase.size(), 4u);
+  for (std::size_t k = 0; k < phase.size(); ++k) EXPECT_EQ(phase[k], k < 4 ? 0 : 1) << k;
+  EXPECT_EQ(ran->summary["loading_steps"], 4);
+  EXPECT_TRUE(ran->summary["unloaded"].get<bool>());
+  ASSERT_EQ(ran->summary["residual_strain"].size(), 12u);
+  EXPECT_TRUE(ran->summary["residual_strain"][0].is_number());
+  EXPECT_TRUE(ran->summary["residual_strain"][1].is_null());  // plate 1 is absent in uniaxial
+}
+
+TEST(PdStage, CheckRejectsUnloadWithoutAnOpposingPlateACrushAboveTheCapAndTooMuchTravel) {
+  engine::Registry registry;
+  const auto& kind = Kind(registry);
+  const Json lone = Json::parse("[1, null, null, null, null, null, null, null, null, null, null, null]");
+  EXPECT_FALSE(kind.Check(Resolved(kind, {{"case", lone}})).has_value());
+  auto msg = kind.Check(Resolved(kind, {{"case", lone}, {"unload", true}}));
+  ASSERT_TRUE(msg.has_value());
+  EXPECT_NE(msg->find("unload: case"), std::string::npos) << *msg;
+  EXPECT_NE(msg->find("no present plate opposes it"), std::string::npos) << *msg;
+  msg = kind.Check(Resolved(kind, {{"crush_pressure_Pa", 4e9}}));
+  ASSERT_TRUE(msg.has_value());
+  EXPECT_NE(msg->find("crush_pressure_Pa: 4e+09 is not below pressure_cap_Pa 3e+09"), std::string::npos) << *msg;
+  EXPECT_FALSE(kind.Check(Resolved(kind, {{"crush_pressure_Pa", 1e8}})).has_value());
+  msg = kind.Check(Resolved(kind, {{"case", Json::parse("[2,2,2,2,2,2,2,2,2,2,2,2]")}, {"max_strain", 0.5}}));
+  ASSERT_TRUE(msg.has_value());
+  EXPECT_NE(msg->find("max_strain: 0.5 moves the fastest plate"), std::string::npos) << *msg;
 }
 
 TEST(PdStage, SameDataWithOneAndTwoThreads) {
@@ -119,7 +158,9 @@ TEST(PdStage, SameDataWithOneAndTwoThreads) {
   ASSERT_EQ(a->artifact.datasets().size(), b->artifact.datasets().size());
   for (const auto& [name, set] : a->artifact.datasets()) {
     const auto& other = b->artifact.datasets().at(name);
-    EXPECT_EQ(set.f64, other.f64) << name;
+    // Bitwise (NaN marks "none" in some datasets, and NaN != NaN).
+    ASSERT_EQ(set.f64.size(), other.f64.size()) << name;
+    EXPECT_EQ(std::memcmp(set.f64.data(), other.f64.data(), set.f64.size() * sizeof(double)), 0) << name;
     EXPECT_EQ(set.i64, other.i64) << name;
   }
 }

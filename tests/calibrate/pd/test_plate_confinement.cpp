@@ -31,7 +31,7 @@ Grain SmallGrain(NodeSet set = NodeSet::kShells, int n = 8, double perturbation 
 
 PlateRunOptions Options(const std::string& loading, double max_strain, int steps) {
   PlateRunOptions o;
-  o.loading = ParseLoadingCase(loading);
+  o.loading = ParseLoadingCase(loading.front() == '[' ? engine::Json::parse(loading) : engine::Json(loading));
   o.max_strain = max_strain;
   o.steps = steps;
   return o;
@@ -171,25 +171,139 @@ TEST(PlateConfinement, UniaxialSmallStrainIsNearHertz) {
     const double hertz = 4.0 / 3.0 * kE / (1 - kNu * kNu) * g.radius_m * g.radius_m * std::pow(eps, 1.5);
     const double ratio = 0.5 * (r.plate_force_N[k * kPlates] + r.plate_force_N[k * kPlates + 6]) / hertz;
     std::printf("[ hertz n=10 ] eps %.3f  F_pd/F_hertz %.3f\n", eps, ratio);
-    EXPECT_GT(ratio, 0.6);
-    EXPECT_LT(ratio, 1.6);
+    // Measured 1.055-1.242 at eps 0.02-0.04 (data/pd/README.md): the coarse grain is stiffer
+    // than Hertz once a few nodes carry the load; 5% either side of that.
+    EXPECT_GT(ratio, 1.0);
+    EXPECT_LT(ratio, 1.3);
   }
 }
 
 TEST(PlateConfinement, CollapseEndsTheCaseAtTheLastValidStep) {
-  // A soft elastic grain squeezed triaxially far beyond eps 0.17 collapses (docs/design.md §3.5).
+  // Without the finite dilatation and the stabilisation, an elastic grain squeezed triaxially
+  // far beyond eps 0.17 collapses (docs/design.md §3.5); detection ends the case there.
   const Grain g = SmallGrain(NodeSet::kShells, 8);
   auto o = Options("triaxial", 0.6, 12);
   o.max_iterations = 4000;
-  const auto r = RunPlateConfinement(g, Material(), o);
+  o.pressure_cap_Pa = 1e15;
+  LpsMaterial m = Material();
+  m.dilatation = Dilatation::kLinear;
+  m.stabilization = 0.0;
+  const auto r = RunPlateConfinement(g, m, o);
   ASSERT_TRUE(r.collapsed_at_strain.has_value());
-  EXPECT_LT(r.steps, 12);
-  EXPECT_FALSE(r.valid[r.steps - 1]);
-  EXPECT_LT(*r.collapsed_at_strain, 0.6);
-  for (int k = 0; k + 1 < r.steps; ++k)
-    if (r.valid[k]) {
-      EXPECT_LE(r.strain[k], *r.collapsed_at_strain);
+  // The collapsed step is the last one recorded, invalid, and shows the failure that ended it.
+  const int k = r.steps - 1;
+  EXPECT_FALSE(r.valid[k]);
+  EXPECT_TRUE(r.min_bond_ratio[k] < 0.3 || !r.converged[k]) << r.min_bond_ratio[k];
+  // collapsed_at_strain is exactly the strain of the last valid step before it.
+  const int last_valid = LastValid(r);
+  ASSERT_GE(last_valid, 0);
+  EXPECT_LT(last_valid, k);
+  EXPECT_EQ(*r.collapsed_at_strain, r.strain[last_valid]);
+}
+
+// Uniform compression of the free grain against the closed form of the finite dilatation: every
+// node has theta = 3 (lambda - 1) exactly and W = k theta^2 / 2 per reference volume, so with
+// V = lambda^3 V0, p = -dW/dV = -k theta / lambda^2.
+TEST(PlateConfinement, UniformCompressionPressureMatchesTheBulkModulus) {
+  const Grain g = SmallGrain(NodeSet::kShells, 12);
+  LpsMaterial m = Material();
+  m.repulsion = false;
+  for (const double ratio : {0.95, 0.85}) {
+    const double lambda = std::cbrt(ratio), theta = 3.0 * (lambda - 1.0);
+    const double closed = -m.bulk_modulus_Pa * theta / (lambda * lambda);
+    const double p = UniformCompressionPressure(g, m, ratio);
+    std::printf("[ uniform V/V0 %.2f ] p %.4f GPa, closed form %.4f GPa\n", ratio, p * 1e-9, closed * 1e-9);
+    EXPECT_NEAR(p, closed, 0.05 * closed);
+  }
+  // A porous grain is softer once its pores crush, and solid again once they are closed.
+  LpsMaterial porous = m;
+  porous.crush_pressure_Pa = 100e6;
+  porous.crush_hardening_Pa = 1e9;
+  porous.porosity = 0.2;
+  EXPECT_LT(UniformCompressionPressure(g, porous, 0.85), 0.5 * UniformCompressionPressure(g, m, 0.85));
+}
+
+TEST(PlateConfinement, TriaxialPlasticGrainEndsAtThePressureCapWithoutCollapse) {
+  const Grain g = SmallGrain(NodeSet::kShells, 12);
+  const auto o = Options("triaxial", 0.3, 40);
+  const auto r = RunPlateConfinement(g, Material(190e6), o);
+  ASSERT_TRUE(r.pressure_cap_at_strain.has_value());
+  EXPECT_FALSE(r.collapsed_at_strain.has_value());
+  EXPECT_EQ(r.unconverged_steps, 0);
+  EXPECT_GE(r.mean_pressure_Pa.back(), o.pressure_cap_Pa);
+  EXPECT_LT(r.mean_pressure_Pa[r.steps - 2], o.pressure_cap_Pa);
+  EXPECT_DOUBLE_EQ(*r.pressure_cap_at_strain, r.strain.back());
+  EXPECT_GT(*r.pressure_cap_at_strain, 0.12);
+  EXPECT_LT(std::abs(r.energy_balance_error), 0.01);
+}
+
+TEST(PlateConfinement, UnloadingRecordsTheBranchAndTheResidualStrain) {
+  const Grain g = SmallGrain(NodeSet::kShells, 10);
+  for (const double yield : {0.0, 190e6}) {
+    auto o = Options("uniaxial", 0.12, 12);
+    o.unload = true;
+    const auto r = RunPlateConfinement(g, Material(yield), o);
+    ASSERT_TRUE(r.unloaded) << yield;
+    int loading = 0;
+    for (int ph : r.phase) loading += ph == 0 ? 1 : 0;
+    ASSERT_EQ(loading, 12);
+    ASSERT_GT(r.steps, 12);
+    for (int k = 12; k < r.steps; ++k) {
+      EXPECT_EQ(r.phase[k], 1);
+      EXPECT_LE(r.plate_force_N[k * kPlates], r.plate_force_N[(k - 1) * kPlates] + 1e-9) << "unloading force must fall";
     }
+    EXPECT_NEAR(r.plate_force_N[(r.steps - 1) * kPlates], 0.0, 1e-6 * r.max_force_N);
+    for (int a = 0; a < kPlates; ++a)
+      if (a == 0 || a == 6) {
+        EXPECT_FALSE(std::isnan(r.residual_strain[a]));
+      } else {
+        EXPECT_TRUE(std::isnan(r.residual_strain[a]));
+      }
+    std::printf("[ unload yield %.0f MPa ] residual strain %.4f, dissipation %.3e J of work %.3e J\n", yield * 1e-6,
+                r.residual_strain[0], r.plastic_dissipation_J.back(), r.external_work_J.back());
+    if (yield == 0.0) {
+      // Elastic: back to first contact within one load step, nothing dissipated.
+      EXPECT_LT(r.residual_strain[0], 0.12 / 12);
+      EXPECT_EQ(r.plastic_dissipation_J.back(), 0.0);
+    } else {
+      // Plastic: a permanent flattening, and the work that did not come back was dissipated.
+      EXPECT_GT(r.residual_strain[0], 0.02);
+      // Some work came back on unloading; most of the net work was dissipated.
+      EXPECT_LT(r.external_work_J.back(), r.external_work_J[11]);
+      EXPECT_GT(r.plastic_dissipation_J.back(), 0.5 * r.external_work_J.back());
+      EXPECT_LT(std::abs(r.energy_balance_error), 0.02);
+    }
+  }
+}
+
+TEST(PlateConfinement, PorousGrainIsSofterAndKeepsMoreResidualStrain) {
+  const Grain g = SmallGrain(NodeSet::kShells, 10);
+  auto o = Options("triaxial", 0.12, 12);
+  o.unload = true;
+  LpsMaterial porous = Material(190e6);
+  porous.crush_pressure_Pa = 100e6;
+  porous.crush_hardening_Pa = 1e9;
+  porous.porosity = 0.2;
+  const auto solid = RunPlateConfinement(g, Material(190e6), o);
+  const auto crushed = RunPlateConfinement(g, porous, o);
+  ASSERT_TRUE(solid.unloaded);
+  ASSERT_TRUE(crushed.unloaded);
+  EXPECT_LT(crushed.plate_force_N[11 * kPlates], 0.8 * solid.plate_force_N[11 * kPlates]);
+  EXPECT_GT(crushed.residual_strain[0], solid.residual_strain[0] + 0.01);
+  std::printf("[ porous ] force at eps 0.12 %.1f N (solid %.1f N); residual strain %.4f (solid %.4f)\n",
+              crushed.plate_force_N[11 * kPlates], solid.plate_force_N[11 * kPlates], crushed.residual_strain[0],
+              solid.residual_strain[0]);
+}
+
+TEST(PlateConfinement, BadUnloadAndGeometryAreRejected) {
+  auto o = Options("[1, null, null, null, null, null, null, null, null, null, null, null]", 0.1, 4);
+  EXPECT_FALSE(o.Validate().has_value());
+  o.unload = true;
+  ASSERT_TRUE(o.Validate().has_value());
+  EXPECT_NE(o.Validate()->find("no present plate opposes it"), std::string::npos) << *o.Validate();
+  auto fast = Options("[2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2]", 0.5, 4);
+  ASSERT_TRUE(fast.Validate().has_value());
+  EXPECT_NE(fast.Validate()->find("max_strain x rate < 0.9"), std::string::npos) << *fast.Validate();
 }
 
 }  // namespace

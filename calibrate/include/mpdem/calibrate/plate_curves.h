@@ -7,6 +7,7 @@
 //            plate_force_N    [steps x 12]  force on plate a, positive in compression
 //            plate_present    [12]          1 if plate a exists in this case
 //            step_valid       [steps]       1 if the step may be used (converged, not collapsed)
+//            step_phase       [steps]       0 loading, 1 unloading (absent: every step loading)
 //            plate_rate       [12]          relative inward speed (NaN when unknown)
 // Root attributes: radius_m, youngs_modulus_Pa, poisson_ratio, bulk_modulus_Pa,
 //            shear_modulus_Pa, case (string), source ("pd" or "import").
@@ -36,6 +37,9 @@ struct PlateCurves {
   std::vector<double> distance_m;
   std::vector<double> force_N;
   std::vector<bool> step_valid;
+  std::vector<int> step_phase;  // 0 loading, 1 unloading; empty: every step loading
+
+  bool loading(int step) const { return step_phase.empty() || step_phase[step] == 0; }
 
   int steps() const { return static_cast<int>(step_valid.size()); }
   double distance(int step, int plate) const { return distance_m[step * kPlates + plate]; }

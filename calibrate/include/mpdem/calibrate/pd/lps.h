@@ -25,11 +25,51 @@
 // Bond weights omega taper V_j are recomputed from |xi| and V_j (Grain::BondWeight); the loops
 // are instantiated per influence function, taper, plasticity and fracture, so they carry no
 // per-bond branch on the model.
+// Finite dilatation (the default; docs/design.md §3.2): the linear theta above grows under an
+// isochoric simple shear, theta = theta_0 + (2/5) lambda gamma^2 for a full family compressed by
+// lambda, so a pressure p adds -(4/5) p gamma^2 / 2 to the energy of a shear and a grain confined
+// beyond p ~ 1.25 mu (any p once plastic) shears apart. Instead theta is built from the bond
+// measure e* = |xi| (1 - c^3)/3, c = |xi|/|Y|, whose dilatation
+//   theta*_i = (3/m_i) sum_j w |xi| e*,  exactly 1 - 1/J for a uniform deformation J,
+// has no second-order response to simple shear; it is mapped back to the linear scale,
+//   theta_i = 3 ((1 - theta*_i)^(-1/3) - 1)    (= 3 (lambda - 1) for a uniform stretch lambda),
+// so that the energy W_i = k theta^2/2 + (alpha/2) sum w (e^d - e^dp)^2 and the uniform
+// pressure-volume response are those of the linear solid. The force from W_i:
+//   t_ij = A4_i c^4 omega |xi| + A_i omega |xi| + B_i omega (e - e^dp),
+//   A4_i = 3 theta'_i (k theta_i - B_i D_i/3)/m_i,  A_i = -B_i theta_i/3,  B_i = s_i alpha_i,
+//   D_i = sum_j w |xi| (e - theta_i |xi|/3 - e^dp),  theta' = (1 - theta*)^(-4/3),
+// with de*/d|Y| = c^4; D_i vanishes for a uniform deformation.
+// Non-affine stabilisation (optional, gamma > 0): a lattice of nodes can fail by a mode in
+// which bonds rotate against their neighbours (found in confined plastic grains: bonds between
+// the surface shell and the next one turned by 60-85 degrees, then inverted) that neither the
+// deviatoric force state (capped by yield) nor the repulsion resists. With the least-squares
+// deformation gradient of each family, F_i = (sum_j omega w Y (x) xi) K_i^-1, K_i =
+// sum_j omega w xi (x) xi, the energy
+//   W^s_i = (G_i/2) sum_j omega w |Y - F_i xi|^2,   G_i = gamma alpha_i (p_i/mu)^2,
+// penalises only the non-affine part of the deformation: it is zero for any homogeneous
+// deformation (so uniform dilation, simple shear and rigid motion are unchanged) and, F_i being
+// the minimiser, its force needs no derivative of F_i:
+//   L_i += sum_j omega w [(G_i + G_j) Y - (G_i F_i + G_j F_j) xi],
+// and G_i's dependence on theta_i (through the pressure p_i = -k (theta - theta^p), zero in
+// tension: the mode is driven by pressure) adds (dG_i/dtheta) Z_i/2 to dW_i/dtheta, with
+// Z_i = sum_j omega w |Y|^2 - tr(N_i K_i^-1 N_i^T).
+// (the hourglass control of correspondence models, Littlewood, ASME IMECE2011-64236; Silling,
+// Comput. Methods Appl. Mech. Engrg. 322:42, 2017, applied here to the LPS solid). It is
+// elastic: plastic flow is affine at the family scale.
+// Porous crush (optional): a granule's pores close under pressure. Each node carries a plastic
+// volume strain theta^p <= 0 (linear scale); the pressure is p = -k (theta - theta^p) and may
+// not exceed the crush pressure p_c = p_c0 + H_c (-theta^p) (linear hardening with
+// compaction), by the return theta^p <- theta^p - (p_trial - p_c)/(k + H_c), until the pores
+// are closed at theta^p = 3 ((1 - phi)^(1/3) - 1) (phi the porosity); then the node is solid.
+// A volumetric cap model in the spirit of the P-alpha crush (Herrmann, J. Appl. Phys. 40:2490,
+// 1969) and of the cap of Drucker-Prager/Cap models of powders; committed with e^dp.
 // Repulsion (EMU / LAMMPS peri): pairs closer than d_ij = min(0.9|xi0|, 1.35 h), bonded or not,
 // push apart with force density c_S (d_ij - r)/delta V_j, c_S = 270 k/(pi delta^4).
 #pragma once
 
 #include <cstdint>
+#include <optional>
+#include <string>
 #include <span>
 #include <vector>
 
@@ -37,12 +77,25 @@
 
 namespace mpdem::calibrate::pd {
 
+enum class Dilatation { kLinear, kFinite };
+std::string ToString(Dilatation dilatation);
+std::optional<Dilatation> DilatationFromString(const std::string& name);
+
 struct LpsMaterial {
   double bulk_modulus_Pa = 0.0;
   double shear_modulus_Pa = 0.0;
   double yield_stress_Pa = 0.0;   // 0: elastic
   double critical_stretch = 0.0;  // 0: no fracture
   bool repulsion = true;
+  // kLinear: Silling's theta (LAMMPS peri/lps); kFinite: stable under confinement (above).
+  Dilatation dilatation = Dilatation::kFinite;
+  // gamma of the non-affine stabilisation (above); 0: off. 0.5: no lattice collapse up to the
+  // pressure cap in any loading case at nodes_across 24 (data/pd/README.md).
+  double stabilization = 0.5;
+  // Porous crush (above); off when crush_pressure_Pa is 0.
+  double crush_pressure_Pa = 0.0;
+  double crush_hardening_Pa = 0.0;
+  double porosity = 0.0;  // pore volume fraction: the most the crush can compact
 };
 
 struct LpsEnergies {
@@ -84,36 +137,44 @@ class LpsKernel {
   const Grain& grain() const { return grain_; }
   const LpsMaterial& material() const { return material_; }
   bool plastic() const { return material_.yield_stress_Pa > 0.0; }
+  bool stabilized() const { return material_.stabilization > 0.0; }
+  bool porous() const { return material_.crush_pressure_Pa > 0.0 && material_.porosity > 0.0; }
+  // Committed plastic volume strain theta^p per node (empty unless porous).
+  const std::vector<double>& plastic_dilatation() const { return theta_plastic_; }
   double repulsion_constant() const { return c_short_; }
   // Committed plastic extension per bond (empty when elastic).
   const std::vector<double>& plastic_extension() const { return edp_; }
   std::int64_t bytes_per_bond() const;
 
  private:
-  // Calls f.template operator()<kInverse, kTaper, kPlastic, kFracture>() for this model.
+  // Calls f.template operator()<kInverse, kTaper, kPlastic, kFracture, kFinite, kStab>() for this model.
   template <class F>
   void Dispatch(F&& f) const;
-  // Pass 1: |Y| per bond, theta_i, and A_i, B_i (with the plastic return when plastic).
+  // Pass 1: |Y| per bond, theta_i, and A_i, B_i, A4_i (with the plastic return when plastic).
   void ThetaPass(const double* y, int threads);
-  template <bool kInverse, bool kTaper, bool kPlastic, bool kFracture>
+  template <bool kInverse, bool kTaper, bool kPlastic, bool kFracture, bool kFinite, bool kStab>
   void ThetaPassT(const double* y, int threads);
   // Pass 2, gather form: force density from the |Y| of pass 1.
-  template <bool kInverse, bool kTaper, bool kPlastic, bool kFracture>
+  template <bool kInverse, bool kTaper, bool kPlastic, bool kFracture, bool kFinite, bool kStab>
   void ForcePassT(const double* y, double* force, int threads) const;
-  void RefreshReversePlastic(int threads);  // edp_reverse_[b] = e^dp of the bond j->i
+  void RefreshReversePlastic(int threads);
+  double CompactionLimit() const;  // most negative theta^p: every pore closed  // edp_reverse_[b] = e^dp of the bond j->i
 
   const Grain& grain_;
   LpsMaterial material_;
   double c_short_ = 0.0;       // c_S
   double short_cap_m_ = 0.0;   // 1.35 h
   std::vector<double> theta_;  // [n]
-  std::vector<double> ab_;     // [2n] A_i, B_i interleaved (gathered together)
+  std::vector<double> ab_;     // [3n] A_i, B_i, A4_i interleaved (gathered together; A4 finite only)
   std::vector<double> alpha_;  // [n] 15 mu / m_i
   std::vector<double> psi0_;   // [n]
   std::vector<double> deformed_length_m_;  // [bonds] |Y| at the last pass 1
   std::vector<double> edp_;          // [bonds] committed e^dp (plastic only)
   std::vector<double> edp_reverse_;  // [bonds] committed e^dp of the bond j->i, so pass 2 reads it in order
   std::vector<std::uint8_t> broken_;   // [bonds] (fracture only)
+  // Non-affine stabilisation (stabilised only): K_i^-1 [6n], G_i [n], G_i F_i at the last pass 1 [9n].
+  std::vector<double> shape_inverse_, stab_modulus_, stab_gradient_;
+  std::vector<double> theta_plastic_, theta_plastic_trial_;  // [n] committed and trial theta^p (porous only)
   // Non-bonded repulsion pairs (CSR, both directions).
   std::vector<std::int64_t> pair_offset_;
   std::vector<std::int32_t> pair_neighbor_;

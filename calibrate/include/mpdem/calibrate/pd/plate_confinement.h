@@ -45,9 +45,18 @@ struct PlateRunOptions {
   bool anisotropic_contact_mass = true;
   bool remove_rigid_modes = true;
   double collapse_bond_ratio = 0.1;  // a bond shorter than this (projected) marks collapse
+  // Loading ends when the grain's mean pressure (virial of the plate forces) reaches this: a
+  // confined grain has nowhere to flow, and beyond some fifteen times the yield stress the
+  // curves say nothing more about the contact law.
+  double pressure_cap_Pa = 3e9;
+  // After loading, retract the plates until none carries force (the unloading branch).
+  bool unload = false;
   int threads = 1;
 
+  // Needs `loading` set. Empty when valid, else "field: value ... why".
   std::optional<std::string> Validate() const;
+  // Why `unload` cannot work for this loading case (a moving plate that nothing opposes).
+  std::optional<std::string> UnloadProblem() const;
 };
 
 struct PlateRunResult {
@@ -57,10 +66,17 @@ struct PlateRunResult {
   std::vector<double> plate_distance_m, plate_force_N;
   std::vector<double> strain_energy_J, plastic_dissipation_J, contact_energy_J, external_work_J;
   std::vector<double> residual, damage_fraction, rotation_deg, min_bond_ratio, strain;
+  std::vector<double> mean_pressure_Pa, grain_volume_m3;  // virial pressure, sum V_i J_i
+  std::vector<int> phase;                                 // 0 loading, 1 unloading
   std::vector<std::int64_t> iterations;
   std::vector<bool> converged, valid;
   int unconverged_steps = 0;
   std::optional<double> collapsed_at_strain;  // strain of the last valid step before collapse
+  std::optional<double> pressure_cap_at_strain;  // loading ended at the pressure cap there
+  bool unloaded = false;                         // unloading reached zero force on every plate
+  // Per plate: (R - distance)/R where its force reached zero on unloading (NaN: absent, or
+  // never released).
+  std::array<double, kPlates> residual_strain{};
   double energy_balance_error = 0.0;          // (W_ext - U - D - U_c)/W_ext at the last valid step
   double max_rotation_deg = 0.0;
   double max_force_N = 0.0;
@@ -75,6 +91,19 @@ using LogSink = std::function<void(const std::string& level, const std::string& 
 
 PlateRunResult RunPlateConfinement(const Grain& grain, const LpsMaterial& material,
                                    const PlateRunOptions& options, const LogSink& log = {});
+
+// Pressure (Pa) of the grain compressed uniformly, free of plates, to volume_ratio of its
+// reference volume: y = lambda x, lambda^3 = volume_ratio, reached in `steps` committed
+// increments (the path matters for a porous grain); p = -dU/dV of the incremental energy
+// (strain, repulsion and the trial's dissipation) by a central difference. The confined
+// grain's plate force is this pressure times the face area (docs/design.md §3.5).
+double UniformCompressionPressure(const Grain& grain, const LpsMaterial& material, double volume_ratio,
+                                  int steps = 20, int threads = 1);
+
+// Regular dodecahedron of inradius r: volume 5.5503 r^3, face area 1.3876 r^2 (the cell of the
+// 12 plates at distance r).
+double DodecahedronVolume(double inradius_m);
+double DodecahedronFaceArea(double inradius_m);
 
 // Net rigid rotation (degrees) of the deformed node set y relative to the reference, from the
 // polar decomposition of sum_i V_i (y_i - ybar)(x_i - xbar)^T.
