@@ -6,9 +6,11 @@
 // scalar string datasets holding JSON: summary, provenance, point_sets.
 #include <H5Cpp.h>
 #include <fcntl.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cstring>
 #include <mutex>
@@ -39,9 +41,26 @@ void CheckPath(const std::string& path) {
   MPDEM_ASSERT(path.rfind(kEngineGroup, 0) != 0, "dataset path '" + path + "' is reserved");
 }
 
+// Set when a failed HDF5 call's error stack says the disk is full. HDF5 reports the system
+// error only deep in its stack (the file driver's "errno = 28"), and the stack is cleared by
+// the next call (the destructors that run while the exception propagates), so it is read by
+// the function HDF5 calls on every failed API call, in place of printing it.
+std::atomic<bool> g_hdf5_no_space{false};
+
+herr_t NoteNoSpace(unsigned, const H5E_error2_t* err, void*) {
+  if (err && err->desc && (std::strstr(err->desc, "errno = 28") || std::strstr(err->desc, "No space left")))
+    g_hdf5_no_space = true;
+  return 0;
+}
+
+herr_t OnHdf5Error(hid_t stack, void*) {
+  H5Ewalk2(stack, H5E_WALK_DOWNWARD, NoteNoSpace, nullptr);
+  return 0;
+}
+
 void DisableHdf5ErrorPrinting() {
   static std::once_flag once;
-  std::call_once(once, [] { H5::Exception::dontPrint(); });
+  std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, OnHdf5Error, nullptr); });
 }
 
 }  // namespace
@@ -266,6 +285,13 @@ void WriteHdf5(const fs::path& file_path, const ArtifactWriter& artifact, const 
   file.close();
 }
 
+// Less than 64 KiB available to this user on the file system of dir.
+bool NoSpaceLeft(const fs::path& dir) {
+  struct statvfs st {};
+  if (::statvfs(dir.c_str(), &st) != 0) return false;
+  return static_cast<unsigned long long>(st.f_bavail) * st.f_frsize < 65536ULL;
+}
+
 void FsyncPath(const fs::path& path, bool directory) {
   const int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
   if (fd < 0) throw TaskError(path.string() + ": cannot open for fsync: " + std::strerror(errno));
@@ -311,10 +337,13 @@ PublishedArtifact PublishArtifact(const ArtifactWriter& artifact, const Json& su
   fs::create_directories(out.file.parent_path(), ec);
   if (ec) throw TaskError(out.file.parent_path().string() + ": cannot create: " + ec.message());
   const fs::path tmp = out.file.string() + "." + std::to_string(::getpid()) + kTemporarySuffix;
+  g_hdf5_no_space = false;
   try {
     WriteHdf5(tmp, artifact, summary, provenance);
   } catch (const H5::Exception& e) {
+    const bool full = g_hdf5_no_space || NoSpaceLeft(tmp.parent_path());
     fs::remove(tmp, ec);
+    if (full) throw TaskError(tmp.string() + ": no space left on device (HDF5 write failed in " + e.getFuncName() + ")");
     throw TaskError(tmp.string() + ": HDF5 write failed in " + e.getFuncName() + ": " +
                     e.getDetailMsg());
   }

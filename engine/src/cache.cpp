@@ -1,10 +1,14 @@
 #include "cache.h"
 
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <chrono>
+#include <cstring>
+#include <set>
 #include <thread>
 
 #include "mpdem/engine/error.h"
@@ -34,14 +38,17 @@ CREATE TABLE IF NOT EXISTS runs(run_id TEXT PRIMARY KEY, manifest TEXT, started 
 
 constexpr const char* kTaskColumns =
     "key, stage, label, kind, version, params, inputs, status, artifact, file_sha256, "
-    "data_sha256, summary, provenance, error, seconds, recorded_at";
+    "data_sha256, summary, provenance, error, seconds, recorded_at, file_size, file_identity";
+
+// Columns added after the first schema: an older index gets them (NULL in its records).
+constexpr const char* kAddedTaskColumns[][2] = {{"file_size", "INTEGER"}, {"file_identity", "TEXT"}};
 
 // RAII prepared statement.
 class Stmt {
  public:
   Stmt(sqlite3* db, const std::string& sql) : db_(db) {
     if (sqlite3_prepare_v2(db, sql.c_str(), -1, &s_, nullptr) != SQLITE_OK)
-      throw std::runtime_error(std::string("cache index: ") + sqlite3_errmsg(db) + " in: " + sql);
+      throw std::runtime_error(IndexErrorMessage(db, "cache index"));
   }
   ~Stmt() { sqlite3_finalize(s_); }
   Stmt& Bind(int i, const std::string& v) {
@@ -60,7 +67,7 @@ class Stmt {
     const int rc = sqlite3_step(s_);
     if (rc == SQLITE_ROW) return true;
     if (rc == SQLITE_DONE) return false;
-    throw std::runtime_error(std::string("cache index: ") + sqlite3_errmsg(db_));
+    throw std::runtime_error(IndexErrorMessage(db_, "cache index"));
   }
   void Reset() {
     sqlite3_reset(s_);
@@ -71,6 +78,7 @@ class Stmt {
     return p ? reinterpret_cast<const char*>(p) : "";
   }
   double Double(int i) const { return sqlite3_column_double(s_, i); }
+  bool Null(int i) const { return sqlite3_column_type(s_, i) == SQLITE_NULL; }
   long long Int(int i) const { return sqlite3_column_int64(s_, i); }
 
  private:
@@ -101,10 +109,23 @@ TaskRecord ReadTask(const Stmt& s) {
   r.error = s.Text(13);
   r.seconds = s.Double(14);
   r.recorded_at = s.Double(15);
+  r.file_size = s.Null(16) ? -1 : s.Int(16);
+  r.file_identity = s.Text(17);
   return r;
 }
 
 }  // namespace
+
+std::string IndexErrorMessage(sqlite3* db, const std::string& what) {
+  const char* file = db ? sqlite3_db_filename(db, "main") : nullptr;
+  const std::string where = what + (file && *file ? " " + std::string(file) : std::string());
+  const int code = db ? sqlite3_errcode(db) & 0xFF : SQLITE_ERROR;
+  const std::string sqlite = db ? sqlite3_errmsg(db) : "out of memory";
+  if (code == SQLITE_FULL) return where + ": no space left on device (" + sqlite + ")";
+  if (code == SQLITE_CORRUPT || code == SQLITE_NOTADB)
+    return where + ": damaged (" + sqlite + "); `mpdem verify --repair` rebuilds it from its readable records";
+  return where + ": " + sqlite;
+}
 
 std::string Cache::HostName() {
   char buf[256] = {};
@@ -146,6 +167,19 @@ Cache::Cache(const fs::path& dir, bool create) : dir_(fs::absolute(dir).lexicall
     // are fsynced before they are recorded, so a lost record only means a recomputation.
     RetryWhileBusy("PRAGMA synchronous=NORMAL");
     RetryWhileBusy(std::string("BEGIN IMMEDIATE;") + kSchema + "COMMIT;");
+    std::set<std::string> columns;
+    {
+      Stmt info(db_, "PRAGMA table_info(tasks)");
+      while (info.Step()) columns.insert(info.Text(1));
+    }
+    for (const auto& [name, type] : kAddedTaskColumns)
+      if (!columns.count(name)) {
+        std::string why;
+        const int rc = TryExec(std::string("ALTER TABLE tasks ADD COLUMN ") + name + " " + type, why);
+        // Another run that opened the same old index at the same moment may have added it.
+        if (rc != SQLITE_OK && why.find("duplicate column") == std::string::npos)
+          throw std::runtime_error("cache index: " + why);
+      }
   } catch (const std::exception& e) {
     sqlite3_close(db_);
     db_ = nullptr;
@@ -155,6 +189,48 @@ Cache::Cache(const fs::path& dir, bool create) : dir_(fs::absolute(dir).lexicall
 
 Cache::~Cache() {
   if (db_) sqlite3_close(db_);
+  if (lock_fd_ >= 0) ::close(lock_fd_);
+}
+
+namespace {
+int OpenLockFile(const fs::path& dir) {
+  const fs::path path = dir / "cache.lock";
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
+  if (fd < 0) throw UserError(path.string() + ": cannot open the cache lock: " + std::strerror(errno));
+  return fd;
+}
+}  // namespace
+
+void Cache::HoldShared() {
+  if (lock_fd_ < 0) lock_fd_ = OpenLockFile(dir_);
+  while (::flock(lock_fd_, LOCK_SH) != 0)
+    if (errno != EINTR) throw std::runtime_error((dir_ / "cache.lock").string() + ": " + std::strerror(errno));
+}
+
+void Cache::HoldExclusive(const std::string& command) {
+  if (lock_fd_ < 0) lock_fd_ = OpenLockFile(dir_);
+  if (::flock(lock_fd_, LOCK_EX | LOCK_NB) == 0) return;
+  if (errno == EWOULDBLOCK)
+    throw UserError(command + ": the cache " + dir_.string() +
+                    " is in use by a run in progress; nothing was changed (try again when it has finished)");
+  throw std::runtime_error((dir_ / "cache.lock").string() + ": " + std::strerror(errno));
+}
+
+std::string Cache::IntegrityProblems() {
+  sqlite3_stmt* s = nullptr;
+  if (sqlite3_prepare_v2(db_, "PRAGMA integrity_check(20)", -1, &s, nullptr) != SQLITE_OK)
+    return sqlite3_errmsg(db_);
+  std::string out;
+  int rc;
+  while ((rc = sqlite3_step(s)) == SQLITE_ROW) {
+    const auto* p = sqlite3_column_text(s, 0);
+    const std::string line = p ? reinterpret_cast<const char*>(p) : "";
+    if (line != "ok") out += (out.empty() ? "" : "; ") + line;
+  }
+  if (rc != SQLITE_DONE) out += (out.empty() ? "" : "; ") + std::string(sqlite3_errmsg(db_));
+  sqlite3_finalize(s);
+  if (out.size() > 300) out = out.substr(0, 297) + "...";
+  return out;
 }
 
 int Cache::TryExec(const std::string& sql, std::string& why) {
@@ -167,7 +243,7 @@ int Cache::TryExec(const std::string& sql, std::string& why) {
 
 void Cache::Exec(const std::string& sql) {
   std::string why;
-  if (TryExec(sql, why) != SQLITE_OK) throw std::runtime_error("cache index: " + why);
+  if (TryExec(sql, why) != SQLITE_OK) throw std::runtime_error(IndexErrorMessage(db_, "cache index"));
 }
 
 void Cache::RetryWhileBusy(const std::string& sql) {
@@ -296,12 +372,13 @@ void Cache::Record(const TaskRecord& r) {
   Begin(true);
   try {
     Stmt s(db_, std::string("INSERT OR REPLACE INTO tasks(") + kTaskColumns +
-                    ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+                    ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
     s.Bind(1, r.key).Bind(2, r.stage).Bind(3, r.label).Bind(4, r.kind);
     s.Bind(5, static_cast<long long>(r.version)).Bind(6, r.params.dump()).Bind(7, r.inputs.dump());
     s.Bind(8, r.status).Bind(9, r.artifact).Bind(10, r.file_sha256).Bind(11, r.data_sha256);
     s.Bind(12, r.summary.dump()).Bind(13, r.provenance.dump()).Bind(14, r.error);
     s.Bind(15, r.seconds).Bind(16, r.recorded_at > 0 ? r.recorded_at : UnixTimeNow());
+    s.Bind(17, r.file_size).Bind(18, r.file_identity);
     s.Step();
     Stmt d(db_, "DELETE FROM claims WHERE key = ?");
     d.Bind(1, r.key);
@@ -361,6 +438,19 @@ void Cache::Remove(const std::string& key) {
     Stmt d(db_, "DELETE FROM tasks WHERE key = ?");
     d.Bind(1, key);
     d.Step();
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+void Cache::UpdateIdentity(const std::string& key, long long size, const std::string& identity) {
+  Begin(true);
+  try {
+    Stmt u(db_, "UPDATE tasks SET file_size = ?, file_identity = ? WHERE key = ? AND status = 'ok'");
+    u.Bind(1, size).Bind(2, identity).Bind(3, key);
+    u.Step();
     Commit();
   } catch (...) {
     Rollback();

@@ -22,6 +22,11 @@ struct TaskRecord {
   std::string status;            // "ok" or "failed"
   std::string artifact;          // relative to the cache directory ("" when failed)
   std::string file_sha256, data_sha256;
+  // The artifact file as recorded: its size and its identity (inode, modification and change
+  // times; see ArtifactIdentity), the cheap check a cached task gets on every run. -1 / "" in
+  // records of caches written before they were recorded: those get the full digest check once.
+  long long file_size = -1;
+  std::string file_identity;
   Json summary = Json::object();
   Json provenance = Json::object();
   std::string error;
@@ -81,6 +86,20 @@ class Cache {
   std::vector<ClaimInfo> Claims();
   void RemoveStaleClaims();
   void Remove(const std::string& key);
+  // Updates the recorded size and identity of an ok record's artifact (after its digest was
+  // found equal to the record, e.g. in a copied cache whose inodes differ).
+  void UpdateIdentity(const std::string& key, long long size, const std::string& identity);
+
+  // Runs and gc exclude each other through an advisory lock on <cache>/cache.lock (flock: the
+  // kernel releases it when the process dies, so a killed run never leaves it held). A run
+  // holds it shared for its whole length (waiting while gc works); gc and `verify --repair`
+  // take it exclusively and give up at once, with a UserError, while a run holds it.
+  void HoldShared();
+  void HoldExclusive(const std::string& command);
+
+  // SQLite's integrity check of the index: "" when it is sound, else what it found (the first
+  // lines). Never throws for a damaged index.
+  std::string IntegrityProblems();
 
   void RecordRun(const RunRecord& run);
   std::vector<RunRecord> Runs();
@@ -101,8 +120,13 @@ class Cache {
   void Rollback();
   std::filesystem::path dir_;
   sqlite3* db_ = nullptr;
+  int lock_fd_ = -1;
 };
 
 double UnixTimeNow();
+
+// Names the index and says why when an SQLite call failed: "no space left on device" for a
+// full disk, "damaged" (with the way to repair it) for a corrupt file, else SQLite's message.
+std::string IndexErrorMessage(sqlite3* db, const std::string& what);
 
 }  // namespace mpdem::engine

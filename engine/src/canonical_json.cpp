@@ -1,11 +1,16 @@
 #include "canonical_json.h"
 
+#include <fcntl.h>
 #include <openssl/evp.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <stdexcept>
 
@@ -211,16 +216,52 @@ std::string Sha256Hex(std::string_view bytes) {
   return h.HexDigest();
 }
 
-std::string FileSha256Hex(const std::filesystem::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in) throw std::runtime_error(file.string() + ": cannot read");
+namespace {
+std::string KindOfMode(mode_t mode) {
+  if (S_ISREG(mode)) return "";
+  if (S_ISDIR(mode)) return "a directory";
+  if (S_ISLNK(mode)) return "a symbolic link";
+  if (S_ISFIFO(mode)) return "a FIFO";
+  if (S_ISCHR(mode) || S_ISBLK(mode)) return "a device";
+  if (S_ISSOCK(mode)) return "a socket";
+  return "not a regular file";
+}
+}  // namespace
+
+std::string NonRegularFileKind(const std::filesystem::path& file, bool follow_symlinks) {
+  struct stat st {};
+  const int rc = follow_symlinks ? ::stat(file.c_str(), &st) : ::lstat(file.c_str(), &st);
+  if (rc != 0) return "missing";
+  return KindOfMode(st.st_mode);
+}
+
+std::string FileSha256Hex(const std::filesystem::path& file, bool follow_symlinks) {
+  // O_NONBLOCK: opening a FIFO must not wait for a writer; fstat then refuses it.
+  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK | (follow_symlinks ? 0 : O_NOFOLLOW));
+  if (fd < 0) {
+    const int err = errno;
+    if (err == ELOOP) throw std::runtime_error(file.string() + ": a symbolic link, not a regular file");
+    throw std::runtime_error(file.string() + ": cannot read: " + std::strerror(err));
+  }
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    throw std::runtime_error(file.string() + ": " + KindOfMode(st.st_mode) + ", not a regular file");
+  }
   Sha256 h;
   std::vector<char> buf(1 << 16);
-  while (in) {
-    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
-    h.Update(buf.data(), static_cast<std::size_t>(in.gcount()));
+  while (true) {
+    const ssize_t n = ::read(fd, buf.data(), buf.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      const int err = errno;
+      ::close(fd);
+      throw std::runtime_error(file.string() + ": read error: " + std::strerror(err));
+    }
+    if (n == 0) break;
+    h.Update(buf.data(), static_cast<std::size_t>(n));
   }
-  if (in.bad()) throw std::runtime_error(file.string() + ": read error");
+  ::close(fd);
   return h.HexDigest();
 }
 

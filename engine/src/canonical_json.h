@@ -22,8 +22,15 @@ std::string FormatNumber(double value);
 
 // Lower-case hex SHA-256 (OpenSSL).
 std::string Sha256Hex(std::string_view bytes);
-// SHA-256 of a file's content. Throws std::runtime_error naming the file when unreadable.
-std::string FileSha256Hex(const std::filesystem::path& file);
+// SHA-256 of a regular file's content. Throws std::runtime_error naming the file when it is
+// unreadable or not a regular file (a directory, device or FIFO is never read: /dev/zero
+// would never end, a FIFO would block). follow_symlinks = false: a symbolic link is refused
+// too (artifacts, whose links could point out of the cache).
+std::string FileSha256Hex(const std::filesystem::path& file, bool follow_symlinks = true);
+
+// What a path is when it is not a regular file: "missing", "a directory", "a symbolic link"
+// (only when follow_symlinks is false), "a FIFO", "a device", "a socket"; "" for a regular file.
+std::string NonRegularFileKind(const std::filesystem::path& file, bool follow_symlinks);
 
 // Incremental SHA-256 for large serialisations.
 class Sha256 {

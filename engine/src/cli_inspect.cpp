@@ -1,4 +1,6 @@
 // `mpdem show`, `status`, `stages`, `export`.
+#include <signal.h>
+
 #include <cerrno>
 #include <cstring>
 #include <cstdio>
@@ -9,6 +11,7 @@
 
 #include "cache.h"
 #include "cli_common.h"
+#include "integrity.h"
 #include "report_files.h"
 #include "mpdem/engine/error.h"
 
@@ -51,9 +54,12 @@ Json ShowJson(Cache& cache, const TaskRecord& r) {
   Json files = Json::object();
   if (r.status == "ok") {
     const fs::path file = cache.ArtifactFile(r);
+    std::string why;
+    const bool regular = StatArtifact(file, &why).has_value();  // never opens a link, FIFO or device
     files = {{"artifact", file.string()}, {"file_sha256", r.file_sha256}, {"data_sha256", r.data_sha256},
-             {"exists", fs::exists(file)}};
-    if (fs::exists(file)) {
+             {"exists", regular}};
+    if (!regular && fs::symlink_status(file).type() != fs::file_type::not_found) files["error"] = why;
+    if (regular) {
       try {
         ArtifactReader in(file);
         files["datasets"] = in.DatasetPaths();
@@ -99,6 +105,18 @@ int DoShow(const std::string& cache_dir, const std::string& what, bool json) {
   return 0;
 }
 
+// A run recorded as "running" whose process is gone (killed, or it could not record its end
+// on a full disk) is shown as "interrupted". The run id holds the process id (NewRunId).
+std::string RunStatusNow(const RunRecord& run) {
+  if (run.status != "running") return run.status;
+  const auto first = run.run_id.find('-');
+  const auto second = first == std::string::npos ? std::string::npos : run.run_id.find('-', first + 1);
+  if (second == std::string::npos) return run.status;
+  const long pid = std::strtol(run.run_id.substr(first + 1, second - first - 1).c_str(), nullptr, 10);
+  if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) return "interrupted (its process is gone)";
+  return run.status;
+}
+
 int DoStatus(const std::string& cache_dir, bool json) {
   const fs::path dir = ResolveCacheDir(cache_dir);
   if (!fs::exists(dir / "index.sqlite")) {
@@ -125,7 +143,7 @@ int DoStatus(const std::string& cache_dir, bool json) {
   auto all_runs = cache.Runs();
   for (std::size_t i = all_runs.size() > 10 ? all_runs.size() - 10 : 0; i < all_runs.size(); ++i)
     runs.push_back({{"run_id", all_runs[i].run_id}, {"manifest", all_runs[i].manifest},
-                    {"status", all_runs[i].status}, {"tasks", all_runs[i].tasks.size()}});
+                    {"status", RunStatusNow(all_runs[i])}, {"tasks", all_runs[i].tasks.size()}});
   const Json j = {{"cache", cache.dir().string()}, {"exists", true}, {"tasks_ok", counts["ok"]},
                   {"tasks_failed", counts["failed"]}, {"artifact_bytes", bytes}, {"stages", by_stage},
                   {"claims", claims}, {"runs_total", all_runs.size()}, {"recent_runs", runs}};
@@ -377,6 +395,13 @@ int DoExport(const std::string& cache_dir, const std::string& what, const std::s
   Cache cache(ResolveCacheDir(cache_dir), false);
   const TaskRecord r = FindTask(cache, what);
   if (r.status != "ok") throw UserError("task " + r.label + " " + ShortKey(r.key) + " failed; it has no artifact");
+  // Exported data is checked against its record first (the full digest).
+  if (const std::string problem = CheckArtifact(cache, r, true); !problem.empty()) {
+    const fs::path moved = SetAside(cache, r);
+    throw std::runtime_error("the artifact of " + r.label + " " + ShortKey(r.key) + " is not the recorded file (" +
+                             problem + ")" + (moved.empty() ? "" : "; set aside as " + moved.string()) +
+                             "; run its manifest again to recompute it");
+  }
   if (format == "files") {  // files a stage stored under files/ (e.g. the report's plots)
     if (output.empty()) throw UserError("export --format files: needs -o DIR");
     for (const auto& f : ExportArtifactFiles(cache.ArtifactFile(r), output)) std::cout << f.string() << "\n";

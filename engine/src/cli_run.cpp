@@ -2,6 +2,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <iostream>
 #include <memory>
@@ -10,6 +11,7 @@
 #include "canonical_json.h"
 #include "cli_common.h"
 #include "eta.h"
+#include "integrity.h"
 #include "lock_file.h"
 #include "mpi_executor.h"
 #include "mpdem/engine/error.h"
@@ -21,6 +23,9 @@ namespace mpdem::engine {
 namespace fs = std::filesystem;
 
 namespace {
+
+// --task-timeout's largest value (about 31 years): beyond it a timer would overflow.
+constexpr double kMaxTaskTimeout = 1e9;
 
 struct PlanArgs {
   std::string manifest;
@@ -79,6 +84,10 @@ class Progress final : public RunObserver {
     std::cerr << "\r\033[K" << line << std::flush;
     drawn_ = true;
   }
+  void OnWarning(const std::string& message) override {
+    ClearLine();
+    std::cerr << "mpdem: warning: " << message << "\n";
+  }
   void ClearLine() {
     if (drawn_) std::cerr << "\r\033[K" << std::flush;
     drawn_ = false;
@@ -98,9 +107,15 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
   if (auto status = mpi.StartOrServe(registry)) return *status;  // worker ranks serve and return
   if (jobs < 1) throw UserError("-j " + std::to_string(jobs) + ": must be >= 1");
   if (threads_per_task < 0) throw UserError("--threads-per-task must be >= 1");
-  if (timeout_s < 0) throw UserError("--task-timeout must be >= 0 seconds");
+  if (!(timeout_s >= 0 && timeout_s <= kMaxTaskTimeout)) {
+    char shown[32];
+    std::snprintf(shown, sizeof shown, "%g", timeout_s);  // inf and nan too
+    throw UserError(std::string("--task-timeout ") + shown + ": must be a number of seconds in [0, " +
+                    FormatNumber(kMaxTaskTimeout) + "] (0: no timeout)");
+  }
   const Plan plan = MakePlan(registry, a);  // user errors stop here: nothing written yet
   const fs::path lock_path = lock_option.empty() ? DefaultLockPath(plan.manifest_path) : fs::path(lock_option);
+  CheckOutputPath(lock_path, {plan.manifest_path}, lock_option.empty() ? "lock" : "--lock");
   Cache cache(ResolveCacheDir(a.cache), true);
 
   const bool tty = isatty(STDERR_FILENO) != 0;
@@ -126,9 +141,15 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
                         : mpi.active()           ? mpi.DefaultThreadsPerTask()
                                                  : std::max(1, AvailableCores() / jobs);
   if (!mpi.active()) WarnIfOversubscribed(jobs, ro.threads_per_task);
-  const RunResult result = RunPlan(plan, cache, *executor, ro, &progress);
+  RunResult result = RunPlan(plan, cache, *executor, ro, &progress);
   progress.ClearLine();
-  WriteJsonFile(lock_path, BuildLock(plan, result));
+  std::string lock_error;
+  try {
+    WriteJsonFile(lock_path, BuildLock(plan, result));
+  } catch (const UserError& e) {
+    lock_error = e.what();
+    result.status = "failed";
+  }
 
   std::map<std::string, int> counts;
   for (const auto& t : result.tasks) ++counts[t.status];
@@ -141,19 +162,22 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
       if (!st.error.empty()) t["error"] = st.error;
       tasks.push_back(t);
     }
-    std::cout << Json{{"status", result.status == "ok" ? "ok" : "failed"},
-                      {"run_id", result.run_id},
-                      {"lock", fs::absolute(lock_path).string()},
-                      {"seconds", result.seconds},
-                      {"tasks", tasks}}
-                     .dump()
-              << "\n";
+    Json summary = {{"status", result.status == "ok" ? "ok" : "failed"},
+                    {"run_id", result.run_id},
+                    {"lock", lock_error.empty() ? Json(fs::absolute(lock_path).string()) : Json(nullptr)},
+                    {"seconds", result.seconds},
+                    {"tasks", tasks}};
+    if (!result.error.empty() || !lock_error.empty())
+      summary["error"] = result.error.empty() ? lock_error : result.error;
+    std::cout << summary.dump() << "\n";
   }
+  if (!result.error.empty()) std::cerr << "mpdem: run stopped: " << result.error << "\n";
+  if (!lock_error.empty()) std::cerr << "mpdem: lock not written: " << lock_error << "\n";
   if (!quiet || result.status != "ok")
     std::cerr << "mpdem: " << result.status << ": " << plan.tasks.size() << " tasks, " << counts["computed"]
               << " computed, " << counts["cached"] << " cached, " << counts["failed"] << " failed, "
-              << counts["skipped"] << " skipped in " << FormatSeconds(result.seconds) << "; lock "
-              << lock_path.string() << "\n";
+              << counts["skipped"] << " skipped in " << FormatSeconds(result.seconds)
+              << (lock_error.empty() ? "; lock " + lock_path.string() : std::string("; no lock written")) << "\n";
   return result.status == "ok" ? 0 : 1;
 }
 
@@ -216,7 +240,7 @@ int DoPlan(const Registry& registry, const PlanArgs& a, bool json, bool dot, boo
     std::vector<std::string> keys;
     for (const auto& t : plan.tasks) keys.push_back(t.key);
     for (const auto& r : cache->FindOk(keys))
-      if (fs::exists(cache->ArtifactFile(r))) cached.insert(r.key);
+      if (StatArtifact(cache->ArtifactFile(r), nullptr)) cached.insert(r.key);
   }
   if (dot) {
     std::cout << "digraph mpdem {\n  rankdir=LR;\n  node [shape=box, style=filled, fontname=\"Helvetica\"];\n";

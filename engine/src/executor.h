@@ -35,6 +35,9 @@ struct TaskOutcome {
   Json summary = Json::object();
   Json provenance = Json::object();
   double seconds = 0.0;
+  // Keys of inputs whose artifact was not the recorded file when the task went to read it (the
+  // task did not run; the scheduler sets them aside and recomputes them first).
+  std::vector<std::string> bad_inputs;
 };
 
 // An outcome on the wire (the local executor's pipe from a task's process, the MPI
@@ -58,8 +61,10 @@ class Executor {
   virtual void CancelAll() = 0;
 };
 
-// Runs a job in the calling process: sets the OpenMP thread budget, calls StageKind::Run,
-// publishes the artifact. Never throws: failures come back as ok = false.
+// Runs a job in the calling process: checks every input's file digest against its record
+// (a mismatch: ok = false, bad_inputs), sets the OpenMP thread budget, calls StageKind::Run,
+// publishes the artifact with the data digest of each input as consumed in its provenance.
+// Never throws: failures come back as ok = false.
 TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log);
 
 struct LocalExecutorOptions {

@@ -1,5 +1,9 @@
 #include "lock_file.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstring>
 #include <ctime>
@@ -61,17 +65,70 @@ Json BuildLock(const Plan& plan, const RunResult& result) {
           {"tolerance", {{"relative", kDefaultLockRelativeTolerance}}}};
 }
 
-void WriteJsonFile(const fs::path& path, const Json& value) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw UserError(path.string() + ": cannot write: " + std::strerror(errno));
-    out << value.dump(2) << "\n";
-    if (!out) throw UserError(path.string() + ": write failed");
-  }
+namespace {
+// "" when path is absent or a regular file, else what it is.
+std::string ExistingKind(const fs::path& path) {
+  struct stat st {};
+  if (::lstat(path.c_str(), &st) != 0) return "";
+  if (S_ISREG(st.st_mode)) return "";
+  if (S_ISLNK(st.st_mode)) return "a symbolic link";
+  if (S_ISDIR(st.st_mode)) return "a directory";
+  if (S_ISCHR(st.st_mode) || S_ISBLK(st.st_mode)) return "a device";
+  if (S_ISFIFO(st.st_mode)) return "a FIFO";
+  return "not a regular file";
+}
+}  // namespace
+
+void CheckOutputPath(const fs::path& path, const std::vector<fs::path>& inputs, const std::string& what) {
+  const std::string name = what + " " + path.string();
+  if (path.empty()) throw UserError(what + ": an empty path");
+  if (const std::string kind = ExistingKind(path); !kind.empty())
+    throw UserError(name + ": is " + kind + "; the tool writes only regular files of its own");
   std::error_code ec;
+  for (const auto& in : inputs)
+    if (fs::equivalent(path, in, ec) && !ec)
+      throw UserError(name + ": is the manifest " + in.string() + "; it would be overwritten");
+  fs::path dir = path.parent_path();
+  if (dir.empty()) dir = ".";
+  if (!fs::is_directory(dir, ec)) throw UserError(name + ": directory " + dir.string() + " does not exist");
+  if (::access(dir.c_str(), W_OK | X_OK) != 0)
+    throw UserError(name + ": directory " + dir.string() + " is not writable (" + std::strerror(errno) + ")");
+}
+
+void WriteJsonFile(const fs::path& path, const Json& value) {
+  if (const std::string kind = ExistingKind(path); !kind.empty())
+    throw UserError(path.string() + ": is " + kind + "; not written");
+  std::string tmpl = path.string() + ".XXXXXX";
+  const int fd = ::mkstemp(tmpl.data());  // O_CREAT | O_EXCL: never an existing file or link
+  if (fd < 0) throw UserError(path.string() + ": cannot write: " + std::strerror(errno));
+  const fs::path tmp = tmpl;
+  const std::string text = value.dump(2) + "\n";
+  std::size_t done = 0;
+  int err = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      err = errno;
+      break;
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  if (err == 0 && ::fsync(fd) != 0) err = errno;
+  const mode_t mask = ::umask(0);  // mkstemp makes 0600; the file gets what a new file would
+  ::umask(mask);
+  if (::fchmod(fd, 0666 & ~mask) != 0 && err == 0) err = errno;
+  if (::close(fd) != 0 && err == 0) err = errno;
+  std::error_code ec;
+  if (err != 0) {
+    fs::remove(tmp, ec);
+    throw UserError(path.string() + ": write failed: " + std::strerror(err));
+  }
   fs::rename(tmp, path, ec);
-  if (ec) throw UserError(path.string() + ": cannot rename into place: " + ec.message());
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw UserError(path.string() + ": cannot rename into place: " + ec.message());
+  }
 }
 
 }  // namespace mpdem::engine

@@ -24,7 +24,16 @@ std::filesystem::path DefaultLockPath(const std::filesystem::path& manifest);
 
 Json BuildLock(const Plan& plan, const RunResult& result);
 
-// Atomic write (temporary file, rename). Throws UserError naming the path on failure.
+// Checks before anything runs that `path` can be written as an output file: it is new or a
+// regular file (not a symbolic link, device, directory or FIFO), not the same file as any of
+// `inputs` (the manifest), and its directory exists and is writable. Throws UserError naming
+// the path; `what` names the option in messages ("--lock", "lock").
+void CheckOutputPath(const std::filesystem::path& path, const std::vector<std::filesystem::path>& inputs,
+                     const std::string& what);
+
+// Atomic write (a new temporary file beside it, never an existing one; rename). Refuses a
+// destination that is not a regular file. Throws UserError naming the path on failure ("no
+// space left on device" when the disk is full).
 void WriteJsonFile(const std::filesystem::path& path, const Json& value);
 
 }  // namespace mpdem::engine

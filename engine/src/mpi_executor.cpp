@@ -207,7 +207,8 @@ void AbandonSends(std::vector<std::unique_ptr<PendingSend>>& pending) {
 Json InputToJson(const InputArtifact& a) {
   return {{"key", a.key},       {"stage", a.stage},     {"label", a.label},
           {"kind", a.kind},     {"version", a.version}, {"file", a.file.string()},
-          {"params", a.params}, {"summary", a.summary}};
+          {"params", a.params}, {"summary", a.summary}, {"file_sha256", a.file_sha256},
+          {"data_sha256", a.data_sha256}};
 }
 
 InputArtifact InputFromJson(const Json& j) {
@@ -220,6 +221,8 @@ InputArtifact InputFromJson(const Json& j) {
   a.file = j.at("file").get<std::string>();
   a.params = j.at("params");
   a.summary = j.at("summary");
+  a.file_sha256 = j.at("file_sha256").get<std::string>();
+  a.data_sha256 = j.at("data_sha256").get<std::string>();
   return a;
 }
 

@@ -1,5 +1,7 @@
 #include "results_source.h"
 
+#include "integrity.h"
+
 #include <sched.h>
 
 #include <fstream>
@@ -48,7 +50,7 @@ Results LoadResults(const Registry& registry, const fs::path& path, const Result
       if (t.contains("summary") && t["summary"].is_object()) r.summary = t["summary"];
       if (cache && (r.status == "computed" || r.status == "cached")) {
         const auto rec = cache->Find(r.key);
-        if (rec && rec->status == "ok" && fs::exists(cache->ArtifactFile(*rec)))
+        if (rec && rec->status == "ok" && CheckArtifact(*cache, *rec, true).empty())
           r.artifact = cache->ArtifactFile(*rec);
       }
       out.tasks.push_back(std::move(r));

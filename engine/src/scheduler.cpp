@@ -9,6 +9,7 @@
 #include <random>
 #include <thread>
 
+#include "integrity.h"
 #include "mpdem/engine/error.h"
 
 namespace mpdem::engine {
@@ -98,12 +99,41 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
   for (int i = 0; i < n; ++i)
     for (int d : plan.tasks[i].deps) dependents[d].push_back(i);
 
+  cache.HoldShared();
+  // A cache write that fails (a full disk, a damaged index) ends the run: what it cannot
+  // record it must not compute.
+  std::string fatal;
+  auto guarded = [&](const std::function<void()>& f) {
+    if (!fatal.empty()) return false;
+    try {
+      f();
+      return true;
+    } catch (const std::exception& e) {
+      fatal = e.what();
+      return false;
+    }
+  };
+  auto warn = [&](const std::string& message) {
+    if (observer) observer->OnWarning(message);
+  };
+  // A recorded artifact that is not the recorded file: set aside, the task computes again.
+  auto usable = [&](const Task& t, const TaskRecord& rec) {
+    std::string problem;
+    if (!guarded([&] { problem = CheckArtifact(cache, rec, false); })) return false;
+    if (problem.empty()) return true;
+    fs::path moved;
+    guarded([&] { moved = SetAside(cache, rec); });
+    warn("the artifact of " + t.label + " " + rec.key.substr(0, 12) + " is not the recorded file (" + problem +
+         ")" + (moved.empty() ? "" : ": set aside as " + moved.string()) + "; it is computed again");
+    return false;
+  };
+
   RunRecord run;
   run.run_id = result.run_id;
   run.manifest = plan.manifest_path.string();
   run.started = UnixTimeNow();
   run.status = "running";
-  cache.RecordRun(run);
+  guarded([&] { cache.RecordRun(run); });
 
   int finished = 0;
   auto finish = [&](int i, State s, TaskRunStatus status) {
@@ -133,7 +163,7 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
     for (auto& r : cache.FindOk(keys)) ok.emplace(r.key, std::move(r));
     for (int i = 0; i < n; ++i) {
       auto it = ok.find(plan.tasks[i].key);
-      if (it == ok.end() || !fs::exists(cache.ArtifactFile(it->second))) continue;
+      if (it == ok.end() || !usable(plan.tasks[i], it->second)) continue;
       TaskRunStatus st;
       st.status = "cached";
       st.record = it->second;
@@ -182,6 +212,8 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
         a.file = cache.ArtifactFile(rec);
         a.params = up.params;
         a.summary = rec.summary;
+        a.file_sha256 = rec.file_sha256;
+        a.data_sha256 = rec.data_sha256;
         job.inputs[role].push_back(std::move(a));
       }
     return job;
@@ -189,7 +221,9 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
   // Claims a ready task and starts it, or notes that it is done or busy elsewhere.
   auto try_start = [&](int i) {
     TaskRecord done;
-    const auto claim = cache.TryClaim(plan.tasks[i].key, options.force ? nullptr : &done);
+    auto claim = cache.TryClaim(plan.tasks[i].key, options.force ? nullptr : &done);
+    if (claim == Cache::Claim::kDone && !usable(plan.tasks[i], done))
+      claim = cache.TryClaim(plan.tasks[i].key, &done);  // the record is gone now
     if (claim == Cache::Claim::kDone && !options.force) {
       TaskRunStatus st;
       st.status = "cached";
@@ -210,12 +244,39 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
     if (observer) observer->OnTaskStarted(i, plan.tasks[i]);
   };
 
+  // An input found bad by the task that was to read it: set aside and recomputed (once per
+  // run), the task waits for it again.
+  std::vector<int> recomputed(n, 0);
+  auto redo_input = [&](int i, const std::string& bad_key) {
+    int u = -1;
+    for (int d : plan.tasks[i].deps)
+      if (plan.tasks[d].key == bad_key) u = d;
+    if (u < 0 || state[u] == State::kFailed || state[u] == State::kSkipped) return false;
+    if (state[u] != State::kDone) return true;  // already being recomputed
+    if (recomputed[u]++ > 0) return false;
+    const fs::path moved = SetAside(cache, result.tasks[u].record);
+    warn("the artifact of " + plan.tasks[u].label + " " + bad_key.substr(0, 12) +
+         " changed after it was recorded" + (moved.empty() ? "" : ": set aside as " + moved.string()) +
+         "; it is computed again before " + plan.tasks[i].label);
+    state[u] = State::kPending;
+    result.tasks[u] = TaskRunStatus{};
+    --finished;
+    remaining[u] = 0;
+    for (int d : plan.tasks[u].deps)
+      if (state[d] != State::kDone) ++remaining[u];
+    for (int d : dependents[u])
+      if (state[d] == State::kPending) ++remaining[d];
+    if (remaining[u] == 0) ready.push(u);
+    return true;
+  };
+
   bool interrupted = false;
   while (finished < n) {
     if (g_interrupted) {
       interrupted = true;
       break;
     }
+    if (!fatal.empty()) break;
     // Re-check tasks other processes are computing.
     const auto now = Clock::now();
     for (auto it = waiting.begin(); it != waiting.end();) {
@@ -223,7 +284,7 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
         const int i = it->first;
         it = waiting.erase(it);
         state[i] = State::kPending;
-        try_start(i);
+        guarded([&] { try_start(i); });
       } else {
         ++it;
       }
@@ -231,7 +292,8 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
     while (!ready.empty() && executor.running() < executor.slots()) {
       const int i = ready.top();
       ready.pop();
-      if (state[i] == State::kPending) try_start(i);
+      if (state[i] == State::kPending && remaining[i] == 0) guarded([&] { try_start(i); });
+      if (!fatal.empty()) break;
     }
     if (observer) {
       std::vector<std::string> labels;
@@ -251,6 +313,29 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
     for (auto& o : executor.Wait(waiting.empty() ? 0.5 : options.claim_poll_s)) {
       const int i = o.index;
       const Task& t = plan.tasks[i];
+      if (!fatal.empty()) {  // the run is stopping: what finished now is not recorded
+        RemoveLeftovers(cache.dir(), t.key);
+        state[i] = State::kPending;
+        continue;
+      }
+      if (!o.ok && !o.bad_inputs.empty()) {
+        bool redone = true;
+        if (!guarded([&] {
+              for (const auto& k : o.bad_inputs) redone = redo_input(i, k) && redone;
+            })) {
+          state[i] = State::kPending;
+          continue;
+        }
+        if (redone) {
+          state[i] = State::kPending;
+          remaining[i] = 0;
+          for (int d : t.deps)
+            if (state[d] != State::kDone) ++remaining[i];
+          if (remaining[i] == 0) ready.push(i);
+          continue;
+        }
+        // An input still not its record after it was recomputed: the task fails below.
+      }
       TaskRecord rec = BaseRecord(plan, t);
       rec.seconds = o.seconds;
       rec.recorded_at = UnixTimeNow();
@@ -261,9 +346,17 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
         rec.artifact = fs::relative(o.artifact.file, cache.dir()).string();
         rec.file_sha256 = o.artifact.file_sha256;
         rec.data_sha256 = o.artifact.data_sha256;
+        if (const auto stat = StatArtifact(o.artifact.file, nullptr)) {
+          rec.file_size = stat->size;
+          rec.file_identity = stat->identity;
+        }
         rec.summary = o.summary;
         rec.provenance = o.provenance;
-        cache.Record(rec);
+        if (!guarded([&] { cache.Record(rec); })) {
+          RemoveLeftovers(cache.dir(), t.key);
+          state[i] = State::kPending;
+          continue;
+        }
         st.status = "computed";
         st.record = rec;
         finish(i, State::kDone, st);
@@ -272,7 +365,10 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
         RemoveLeftovers(cache.dir(), t.key);
         rec.status = "failed";
         rec.error = o.error;
-        cache.Record(rec);
+        if (!guarded([&] { cache.Record(rec); })) {
+          state[i] = State::kPending;
+          continue;
+        }
         st.status = "failed";
         st.error = o.error;
         st.record = rec;
@@ -283,19 +379,25 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
   }
 
   bool any_failed = false;
-  if (interrupted) {
+  if (interrupted || !fatal.empty()) {
     executor.CancelAll();
     for (int i = 0; i < n; ++i)
       if (state[i] == State::kRunning) RemoveLeftovers(cache.dir(), plan.tasks[i].key);
-    cache.ReleaseClaims(claimed);
+    try {
+      cache.ReleaseClaims(claimed);
+    } catch (const std::exception&) {
+      // The claims stay; they are stale once this process has exited and the next run or gc
+      // takes them over.
+    }
     for (int i = 0; i < n; ++i)
       if (state[i] == State::kPending || state[i] == State::kWaiting || state[i] == State::kRunning) {
         result.tasks[i].status = "skipped";
-        result.tasks[i].error = "interrupted";
+        result.tasks[i].error = interrupted ? "interrupted" : "not run: " + fatal;
       }
   }
   for (const auto& st : result.tasks) any_failed |= st.status == "failed" || st.status == "skipped";
-  result.status = interrupted ? "interrupted" : any_failed ? "failed" : "ok";
+  result.error = fatal;
+  result.status = interrupted ? "interrupted" : any_failed || !fatal.empty() ? "failed" : "ok";
   result.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
 
   run.finished = UnixTimeNow();
@@ -303,7 +405,13 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
   for (int i = 0; i < n; ++i)
     run.tasks.push_back({{"key", plan.tasks[i].key}, {"label", plan.tasks[i].label},
                          {"status", result.tasks[i].status}});
-  cache.RecordRun(run);
+  try {
+    cache.RecordRun(run);
+  } catch (const std::exception& e) {
+    // `status` shows a run whose process is gone as not running any more.
+    if (result.error.empty()) result.error = e.what();
+    result.status = "failed";
+  }
   return result;
 }
 

@@ -29,6 +29,9 @@ struct RunResult {
   std::string status;  // "ok", "failed", "interrupted"
   std::vector<TaskRunStatus> tasks;  // parallel to Plan::tasks
   double seconds = 0.0;
+  // Why the run stopped before its tasks were done when the cache could not be written
+  // (e.g. "cache index ...: no space left on device"); "" otherwise. The status is then "failed".
+  std::string error;
 };
 
 // What a run reports while it goes; `index` is the task's index in Plan::tasks.
@@ -40,8 +43,11 @@ class RunObserver {
   // slots: how many tasks the executor runs at once now.
   virtual void OnTick(int /*done*/, int /*total*/, const std::vector<std::string>& /*running*/,
                       int /*slots*/, double /*elapsed_s*/) {}
+  // Something the user must know that does not fail the run (an artifact set aside).
+  virtual void OnWarning(const std::string& /*message*/) {}
 };
 
+// Holds the cache shared for the run (Cache::HoldShared), so that gc waits for it.
 RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunOptions& options,
                   RunObserver* observer);
 

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <ctime>
 
+#include "canonical_json.h"
 #include "executor.h"
 #include "mpdem/engine/cli.h"
 #include "mpdem/engine/error.h"
@@ -49,7 +50,8 @@ Json TaskOutcomeToJson(const TaskOutcome& o) {
           {"data_sha256", o.artifact.data_sha256},
           {"summary", o.summary},
           {"provenance", o.provenance},
-          {"seconds", o.seconds}};
+          {"seconds", o.seconds},
+          {"bad_inputs", o.bad_inputs}};
 }
 
 TaskOutcome TaskOutcomeFromJson(const Json& j, int index) {
@@ -63,6 +65,7 @@ TaskOutcome TaskOutcomeFromJson(const Json& j, int index) {
   o.summary = j.at("summary");
   o.provenance = j.at("provenance");
   o.seconds = j.at("seconds").get<double>();
+  o.bad_inputs = j.value("bad_inputs", std::vector<std::string>{});
   return o;
 }
 
@@ -79,6 +82,28 @@ TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log) {
   const auto start = std::chrono::steady_clock::now();
   const double start_cpu = CpuSeconds();
   try {
+    // The inputs as consumed: each file must be the recorded one (its digest), else the task
+    // does not run and the scheduler recomputes the input.
+    Json consumed = Json::object();
+    std::string bad;
+    for (const auto& [role, list] : job.inputs)
+      for (const InputArtifact& a : list) {
+        std::string found;
+        try {
+          found = FileSha256Hex(a.file, false);
+        } catch (const std::exception& e) {
+          found = std::string("unreadable: ") + e.what();
+        }
+        if (found != a.file_sha256) {
+          out.bad_inputs.push_back(a.key);
+          if (bad.empty())
+            bad = "input " + role + " " + a.label + ": " + a.file.string() +
+                  " is not the recorded artifact (file_sha256 recorded " + a.file_sha256.substr(0, 12) +
+                  ", found " + found.substr(0, 12) + ")";
+        }
+        consumed[a.key] = a.data_sha256;
+      }
+    if (!bad.empty()) throw TaskError(bad);
     omp_set_num_threads(job.threads);
     // Every warning a task logs also goes into its summary ("warnings"), so that the report
     // and `mpdem show` carry it, not only the terminal. Progress reports are sent at most
@@ -110,6 +135,7 @@ TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log) {
                        {"version", job.kind->version()},
                        {"params", job.lock_params},
                        {"inputs", job.input_keys},
+                       {"input_data_sha256", consumed},
                        {"code_version", CodeVersion()},
                        {"host", host},
                        {"pid", static_cast<long>(getpid())},

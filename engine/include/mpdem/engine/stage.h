@@ -59,6 +59,8 @@ struct InputArtifact {
   std::filesystem::path file;  // published HDF5 artifact
   Json params;                 // resolved params of the upstream task
   Json summary;
+  std::string file_sha256;     // as recorded: the engine checks the file against it before the task runs
+  std::string data_sha256;
   ArtifactReader Open() const { return ArtifactReader(file); }
 };
 
