@@ -26,7 +26,8 @@ fs::path ResolveCacheDir(const std::string& option) {
 }
 
 void AddCacheOption(CLI::App* sub, std::string& cache) {
-  sub->add_option("--cache", cache, "cache directory (default: $MPDEM_CACHE, else .mpdem/ here)");
+  sub->add_option("--cache", cache, "cache directory (default: $MPDEM_CACHE, else .mpdem/ here)")
+      ->check([](const std::string& dir) { return dir.empty() ? std::string("an empty path is not a cache directory") : std::string(); });
 }
 
 int AvailableCores() {
@@ -109,17 +110,20 @@ int RunCli(int argc, char** argv, const Registry& registry, const BenchRegistry&
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : 2;
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    // A usage error is one line, like every input error.
+    std::cerr << "mpdem: " << EscapeControl(e.what()) << " (see mpdem --help)\n";
+    return 2;
   }
   try {
     for (auto& [sub, action] : table.commands)
       if (sub->parsed()) return action();
   } catch (const UserError& e) {
-    std::cerr << "mpdem: " << e.what() << "\n";
+    // Messages may quote input: nothing raw reaches the terminal.
+    std::cerr << "mpdem: " << EscapeControl(e.what()) << "\n";
     return 2;
   } catch (const std::exception& e) {
-    std::cerr << "mpdem: error: " << e.what() << "\n";
+    std::cerr << "mpdem: error: " << EscapeControl(e.what()) << "\n";
     return 1;
   }
   std::cerr << "mpdem: no command (see mpdem --help)\n";

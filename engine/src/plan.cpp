@@ -64,9 +64,9 @@ std::string TypeName(const Json& v) {
 }
 
 std::string Short(const Json& v) {
-  std::string s = v.dump();
+  std::string s = v.dump(-1, ' ', false, Json::error_handler_t::replace);
   if (s.size() > 60) s = s.substr(0, 57) + "...";
-  return s;
+  return EscapeControl(s);
 }
 
 std::string Join(const std::vector<std::string>& items, const std::string& sep) {
@@ -87,7 +87,7 @@ struct Context {
   std::set<std::string> sweep_emptied_by_set;  // stages whose every swept param got a --set
 
   [[noreturn]] void Fail(const std::string& json_path, const std::string& why) const {
-    throw UserError(display + ": " + json_path + ": " + why);
+    throw UserError(display + ": " + EscapeControl(json_path) + ": " + why);
   }
   // Where a parameter value came from: the manifest path or the --set option.
   std::string Where(const std::string& stage, const std::string& param) const {
@@ -98,8 +98,9 @@ struct Context {
   const std::string& HashFile(const fs::path& abs, const std::string& json_path) {
     auto it = file_hash.find(abs.string());
     if (it != file_hash.end()) return it->second;
-    std::error_code ec;
-    if (!fs::is_regular_file(abs, ec)) Fail(json_path, "file not found: " + abs.string());
+    const std::string kind = NonRegularFileKind(abs, true);
+    if (kind == "missing") Fail(json_path, "file not found: " + abs.string());
+    if (!kind.empty()) Fail(json_path, abs.string() + " is " + kind + ", not a regular file");
     try {
       return file_hash[abs.string()] = FileSha256Hex(abs);
     } catch (const std::exception& e) {
@@ -125,10 +126,14 @@ std::optional<std::string> CheckValue(const ParamSpec& p, Json& v) {
           v = static_cast<std::int64_t>(d);
       }
       if (!v.is_number_integer()) return "expected an integer, got " + TypeName(v) + " " + Short(v);
+      if (v.is_number_unsigned() && v.get<std::uint64_t>() > static_cast<std::uint64_t>(INT64_MAX))
+        return "value " + v.dump() + " does not fit a 64-bit signed integer";
       break;
     case ParamType::kNumber:
       if (!v.is_number()) return "expected a number, got " + TypeName(v) + " " + Short(v);
       if (!std::isfinite(v.get<double>())) return "must be finite";
+      if (std::fpclassify(v.get<double>()) == FP_SUBNORMAL)
+        return "value " + FormatNumber(v.get<double>()) + " is subnormal (below 2.2e-308, the smallest normal double)";
       break;
     case ParamType::kString:
       if (!v.is_string()) return "expected a string, got " + TypeName(v) + " " + Short(v);
@@ -150,11 +155,12 @@ std::optional<std::string> CheckValue(const ParamSpec& p, Json& v) {
     case ParamType::kAny: return std::nullopt;
   }
   const double d = v.get<double>();
+  const std::string shown = v.is_number_integer() ? v.dump() : FormatNumber(d);  // integers exactly
   if (p.minimum && (p.exclusive_minimum ? !(d > *p.minimum) : !(d >= *p.minimum)))
-    return "value " + FormatNumber(d) + " is out of bounds: must be " +
+    return "value " + shown + " is out of bounds: must be " +
            (p.exclusive_minimum ? "> " : ">= ") + FormatBound(*p.minimum);
   if (p.maximum && (p.exclusive_maximum ? !(d < *p.maximum) : !(d <= *p.maximum)))
-    return "value " + FormatNumber(d) + " is out of bounds: must be " +
+    return "value " + shown + " is out of bounds: must be " +
            (p.exclusive_maximum ? "< " : "<= ") + FormatBound(*p.maximum);
   return std::nullopt;
 }
@@ -210,7 +216,7 @@ void ResolveFile(Context& ctx, const std::string& where, const fs::path& base, J
 }
 
 Json ApplySet(const std::string& text, Json& manifest, Context& ctx) {
-  const std::string what = "--set '" + text + "'";
+  const std::string what = "--set " + Quoted(text);
   const auto eq = text.find('=');
   const auto dot = text.find('.');
   if (eq == std::string::npos || dot == std::string::npos || dot > eq || dot == 0 || dot + 1 == eq)
@@ -222,12 +228,12 @@ Json ApplySet(const std::string& text, Json& manifest, Context& ctx) {
     std::vector<std::string> names;
     if (stages.is_object())
       for (auto it = stages.begin(); it != stages.end(); ++it) names.push_back(it.key());
-    throw UserError(what + ": unknown stage '" + stage + "'" + Suggest(stage, names));
+    throw UserError(what + ": unknown stage " + Quoted(stage) + Suggest(stage, names));
   }
   Json value;
   try {
-    value = Json::parse(raw);
-  } catch (const Json::parse_error&) {
+    value = ParseJsonText(raw, what);
+  } catch (const JsonSyntaxError&) {
     value = raw;  // not JSON: a plain string
   }
   Json& s = stages[stage];
@@ -245,9 +251,83 @@ Json ApplySet(const std::string& text, Json& manifest, Context& ctx) {
 
 }  // namespace
 
+namespace {
+
+// The JSON path of the value being parsed, kept by the parser callback.
+class JsonPathTracker {
+ public:
+  std::string Text() const {
+    std::string out;
+    for (const auto& f : frames_) {
+      if (f.object) {
+        if (!f.key) continue;
+        out += (out.empty() ? "" : ".") + *f.key;
+      } else {
+        out += "[" + std::to_string(f.index) + "]";
+      }
+    }
+    return out.empty() ? "(root)" : EscapeControl(out);
+  }
+  std::size_t depth() const { return frames_.size(); }
+  void Open(bool object) { frames_.push_back({object, std::nullopt, 0, {}}); }
+  void Close() {
+    frames_.pop_back();
+    ValueDone();
+  }
+  // False when the key is already in this object.
+  bool Key(const std::string& key) {
+    Frame& f = frames_.back();
+    f.key = key;
+    return f.keys.insert(key).second;
+  }
+  void ValueDone() {
+    if (!frames_.empty() && !frames_.back().object) ++frames_.back().index;
+  }
+
+ private:
+  struct Frame {
+    bool object;
+    std::optional<std::string> key;
+    std::size_t index;
+    std::set<std::string> keys;
+  };
+  std::vector<Frame> frames_;
+};
+
+}  // namespace
+
 Json ParseJsonText(const std::string& text, const std::string& display_name) {
+  JsonPathTracker path;
+  auto fail = [&](const std::string& why) -> bool {
+    throw UserError(display_name + ": " + path.Text() + ": " + why);
+  };
+  const Json::parser_callback_t check = [&](int, Json::parse_event_t event, Json& parsed) {
+    switch (event) {
+      case Json::parse_event_t::object_start:
+      case Json::parse_event_t::array_start:
+        if (path.depth() >= static_cast<std::size_t>(kMaxJsonDepth))
+          fail("nested deeper than " + std::to_string(kMaxJsonDepth) + " levels of arrays and objects (the limit)");
+        path.Open(event == Json::parse_event_t::object_start);
+        break;
+      case Json::parse_event_t::key:
+        if (!path.Key(parsed.get<std::string>())) fail("duplicate key (a key may appear once in an object)");
+        break;
+      case Json::parse_event_t::object_end:
+      case Json::parse_event_t::array_end: path.Close(); break;
+      case Json::parse_event_t::value:
+        if (parsed.is_number_float() && std::fpclassify(parsed.get<double>()) == FP_SUBNORMAL)
+          fail("number " + FormatNumber(parsed.get<double>()) +
+               " is subnormal (below 2.2e-308, the smallest normal double)");
+        path.ValueDone();
+        break;
+    }
+    return true;
+  };
   try {
-    return Json::parse(text);
+    return Json::parse(text, check);
+  } catch (const Json::out_of_range&) {
+    // nlohmann's 406 "number overflow" (1e999): the number is not echoed (it may be huge).
+    throw UserError(display_name + ": " + path.Text() + ": number out of range (too large for a double)");
   } catch (const Json::parse_error& e) {
     // nlohmann reports a byte offset; users want line:column (1-based).
     std::size_t line = 1, column = 1;
@@ -266,8 +346,16 @@ Json ParseJsonText(const std::string& text, const std::string& display_name) {
     // Drop nlohmann's "[json.exception.parse_error.101] " prefix and its byte position.
     const auto colon = why.find(": ");
     if (colon != std::string::npos) why = why.substr(colon + 2);
-    throw UserError(display_name + ":" + std::to_string(line) + ":" + std::to_string(column) +
-                    ": invalid JSON: " + why);
+    // The last token read is quoted by nlohmann; it can be long or hold control bytes.
+    // "...; last read: 'TOKEN'[; expected ...]": the token is cut and escaped.
+    const auto last = why.find("; last read: '");
+    const auto close = why.rfind('\'');
+    if (last != std::string::npos && close != std::string::npos && close >= last + 14) {
+      const std::string token = why.substr(last + 14, close - last - 14);
+      why = why.substr(0, last) + "; last read: " + Quoted(token, 40) + why.substr(close + 1);
+    }
+    throw JsonSyntaxError(display_name + ":" + std::to_string(line) + ":" + std::to_string(column) +
+                          ": invalid JSON: " + EscapeControl(why));
   }
 }
 
@@ -344,8 +432,10 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
     const std::string& name = it.key();
     const std::string path = "stages." + name;
     const Json& s = it.value();
-    if (name.empty() || name.find_first_of(".[]=, \t\n") != std::string::npos)
-      ctx.Fail(path, "stage names may not be empty or contain '.', '[', ']', '=', ',' or spaces");
+    if (name.empty() || name.find_first_of(".[]=, \t\n") != std::string::npos || EscapeControl(name) != name ||
+        name.size() > 100)
+      ctx.Fail(path, "stage names may not be empty, longer than 100 bytes, or contain '.', '[', ']', '=', ',', "
+                     "spaces, control characters or invalid UTF-8");
     if (!s.is_object()) ctx.Fail(path, "expected an object with \"kind\", got " + TypeName(s));
     for (auto k = s.begin(); k != s.end(); ++k)
       if (k.key() != "kind" && k.key() != "params" && k.key() != "inputs" && k.key() != "sweep" &&
@@ -482,7 +572,7 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
     };
     for (const auto& s : options.stages) {
       if (!decls.count(s))
-        throw UserError("--stage '" + s + "': unknown stage in " + display + Suggest(s, stage_names));
+        throw UserError("--stage " + Quoted(s) + ": unknown stage in " + display + Suggest(s, stage_names));
       need(s);
     }
   }
@@ -542,6 +632,17 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
       std::map<std::string, int> single;  // role -> upstream task
     };
     std::vector<Combo> combos(1);
+    {
+      double product = 1;
+      std::string factors;
+      for (const auto& vs : sweep_values) {
+        product *= static_cast<double>(vs.size());
+        factors += (factors.empty() ? "" : " x ") + std::to_string(vs.size());
+      }
+      if (product + static_cast<double>(plan.tasks.size()) > static_cast<double>(kMaxPlanTasks))
+        ctx.Fail("stages." + name + ".sweep", "the sweep gives " + FormatNumber(product) + " tasks (" + factors +
+                                                  "); a plan may hold at most " + std::to_string(kMaxPlanTasks) + " tasks");
+    }
     for (std::size_t s = 0; s < d.sweep.size(); ++s) {
       std::vector<Combo> next;
       next.reserve(combos.size() * sweep_values[s].size());
@@ -581,6 +682,11 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
             n.coords[k.key()] = k.value();
           n.single[role] = t;
           next.push_back(std::move(n));
+          if (next.size() + plan.tasks.size() > kMaxPlanTasks)
+            ctx.Fail("stages." + name + ".inputs." + role,
+                     "joined with the tasks of '" + ups.first.front() + "' the stage gives more than " +
+                         std::to_string(kMaxPlanTasks - plan.tasks.size()) + " tasks; a plan may hold at most " +
+                         std::to_string(kMaxPlanTasks) + " tasks");
         }
       }
       if (next.empty())

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "mpdem/engine/error.h"
 #include "mpdem/engine/stage.h"
 
 namespace mpdem::engine {
@@ -65,7 +66,20 @@ std::string TaskKey(const std::string& kind, int version, const Json& key_params
 // Levenshtein-nearest candidate, or "" when nothing is close (for "did you mean").
 std::string NearestName(const std::string& name, const std::vector<std::string>& candidates);
 
-// Parses JSON text; a syntax error becomes a UserError "display:line:column: invalid JSON: ...".
+// Limits of what a manifest may hold (stated in the errors that enforce them).
+inline constexpr int kMaxJsonDepth = 64;          // nesting of arrays and objects
+inline constexpr std::size_t kMaxPlanTasks = 100000;  // tasks of one plan (sweeps multiply)
+
+// A JSON syntax error (UserError "display:line:column: invalid JSON: ...").
+class JsonSyntaxError : public UserError {
+ public:
+  using UserError::UserError;
+};
+
+// Parses JSON text. Throws JsonSyntaxError for a syntax error, and UserError
+// "display: JSON.PATH: why" for a document JSON allows but a manifest must not hold: nesting
+// deeper than kMaxJsonDepth, a key twice in one object, a number that overflows a double or
+// is subnormal (below 2.2e-308).
 Json ParseJsonText(const std::string& text, const std::string& display_name);
 
 }  // namespace mpdem::engine

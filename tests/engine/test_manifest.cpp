@@ -145,6 +145,38 @@ TEST(ManifestErrors, MissingFile) {
   EXPECT_CONTAINS(e, "no/such.csv");
 }
 
+TEST(ManifestErrors, DocumentsAManifestMustNotHold) {
+  EXPECT_EQ(Error(R"({"stages": {"a": {"kind": "util.sleep"}, "a": {"kind": "util.fail"}}})"),
+            "pipelines/x.json: stages.a: duplicate key (a key may appear once in an object)");
+  EXPECT_EQ(Error(R"({"stages": {"a": {"kind": "util.sleep", "params": {"value": [1, {"b": 1, "b": 2}]}}}})"),
+            "pipelines/x.json: stages.a.params.value[1].b: duplicate key (a key may appear once in an object)");
+  EXPECT_EQ(Error(R"({"stages": {"a": {"kind": "util.sleep", "params": {"value": 1e999}}}})"),
+            "pipelines/x.json: stages.a.params.value: number out of range (too large for a double)");
+  EXPECT_EQ(Error(R"({"stages": {"a": {"kind": "util.sleep", "sweep": {"value": [0, 1e-320]}}}})"),
+            "pipelines/x.json: stages.a.sweep.value[1]: number 1e-320 is subnormal (below 2.2e-308, the smallest "
+            "normal double)");
+  const std::string deep = R"({"stages": {"a": {"kind": "util.sleep", "params": {"value": )" + std::string(100000, '[');
+  EXPECT_CONTAINS(Error(deep), "pipelines/x.json: stages.a.params.value");
+  EXPECT_CONTAINS(Error(deep), "nested deeper than 64 levels of arrays and objects (the limit)");
+  std::string ok = R"({"stages": {"a": {"kind": "util.sleep", "params": {"value": )" + std::string(60, '[') +
+                   std::string(60, ']') + "}}}}";
+  EXPECT_EQ(Build(ok).tasks.size(), 1u);
+  EXPECT_CONTAINS(Error(R"({"stages": {"a": {"kind": "util.sleep", "params": {"milliseconds": 18446744073709551615}}}})"),
+                  "stages.a.params.milliseconds: value 18446744073709551615 does not fit a 64-bit signed integer");
+  EXPECT_CONTAINS(Error(R"({"stages": {"a\u0000b": {"kind": "util.sleep"}}})"),
+                  "stages.a\\x00b: stage names may not be empty");
+  EXPECT_CONTAINS(Error(R"({"stages": {"a": {"kind": "util.sleep"}}})", {.sets = {"a.value=1e999"}}),
+                  "--set 'a.value=1e999': (root): number out of range");
+}
+
+TEST(ManifestErrors, SweepSizeIsLimited) {
+  std::string values;
+  for (int i = 0; i < 400; ++i) values += (i ? "," : "") + std::to_string(i);
+  const std::string e = Error(R"({"stages": {"a": {"kind": "util.sleep", "sweep": {"value": [)" + values +
+                              R"(], "milliseconds": [)" + values + "]}}}}");
+  EXPECT_CONTAINS(e, "stages.a.sweep: the sweep gives 160000 tasks (400 x 400); a plan may hold at most 100000 tasks");
+}
+
 TEST(ManifestExpansion, DefaultsAndSetValues) {
   const Plan p = Build(R"({"stages": {"s": {"kind": "util.sleep", "params": {"value": "x"}}}})",
                        {{"s.milliseconds=5", "s.value=[1,2]"}, {}});

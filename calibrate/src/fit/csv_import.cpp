@@ -15,7 +15,16 @@ namespace mpdem::calibrate::fit {
 
 namespace {
 
+using ::mpdem::EscapeControl;
+using ::mpdem::Quoted;
+
 constexpr const char* kHeader = "case,step,plate,distance_m,force_N";
+// Case names are checked (valid UTF-8, no control characters, at most this long), so that
+// messages can print them as they are.
+constexpr std::size_t kMaxCaseName = 100;
+
+// A list of case names for a message, cut after 200 bytes.
+std::string Cut(const std::string& list) { return list.size() <= 200 ? list : list.substr(0, 200) + "..."; }
 
 std::string Trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t\r\n");
@@ -90,7 +99,11 @@ CsvImport ParsePlateCurvesCsv(std::istream& in, const std::string& source,
       header.erase(std::remove(header.begin(), header.end(), ' '), header.end());
       if (header.rfind("\xEF\xBB\xBF", 0) == 0) header.erase(0, 3);  // UTF-8 byte-order mark
       if (header != kHeader)
-        throw UserError(where + "expected the header '" + std::string(kHeader) + "', got '" + text + "'");
+        // The line itself is not quoted: the file may be anything (a mistyped path to a
+        // file that is not a CSV), and its content has no business in a message.
+        throw UserError(where + "expected the header '" + std::string(kHeader) +
+                        "' as the first line that is not blank or a comment; this line has " +
+                        std::to_string(Split(text).size()) + " comma-separated fields");
       header_seen = true;
       continue;
     }
@@ -100,20 +113,29 @@ CsvImport ParsePlateCurvesCsv(std::istream& in, const std::string& source,
                       std::to_string(fields.size()));
     const std::string name = Unquote(fields[0]);
     if (name.empty()) throw UserError(where + "case: empty case name");
+    if (EscapeControl(name) != name)
+      throw UserError(where + "case: " + Quoted(name) + " holds control characters or bytes that are not UTF-8");
+    if (name.size() > kMaxCaseName)
+      throw UserError(where + "case: " + Quoted(name) + " is longer than " + std::to_string(kMaxCaseName) + " bytes");
     Row row{line_number, 0, 0, 0.0, 0.0};
     long long plate = 0;
-    if (!ParseInteger(fields[1], row.step) || row.step < 0)
-      throw UserError(where + "step: expected an integer >= 0, got '" + fields[1] + "'");
+    if (!ParseInteger(fields[1], row.step) || row.step < 0 || row.step > std::numeric_limits<int>::max())
+      throw UserError(where + "step: expected an integer >= 0 (below 2^31), got " + Quoted(fields[1]));
     if (!ParseInteger(fields[2], plate) || plate < 0 || plate >= kPlates)
-      throw UserError(where + "plate: expected an integer 0..11 (plate index of docs/design.md §3.4), got '" + fields[2] + "'");
+      throw UserError(where + "plate: expected an integer 0..11 (plate index of docs/design.md §3.4), got " + Quoted(fields[2]));
     row.plate = static_cast<int>(plate);
     if (!ParseNumber(fields[3], row.distance) || !std::isfinite(row.distance))
-      throw UserError(where + "distance_m: expected a finite number, got '" + fields[3] + "'");
+      throw UserError(where + "distance_m: expected a finite number, got " + Quoted(fields[3]));
     if (!ParseNumber(fields[4], row.force) || !std::isfinite(row.force))
-      throw UserError(where + "force_N: expected a finite number, got '" + fields[4] + "'");
+      throw UserError(where + "force_N: expected a finite number, got " + Quoted(fields[4]));
+    if (row.force < 0.0)
+      throw UserError(where + "force_N: " + Fmt(row.force) + " is negative; plate forces are positive in compression");
     if (!(row.distance > 0.0) || row.distance > 2.0 * radius_m)
-      throw UserError(where + "distance_m: " + fields[3] + " is not in (0, 2 radius_m = " + Fmt(2.0 * radius_m) +
+      throw UserError(where + "distance_m: " + Fmt(row.distance) + " is not in (0, 2 radius_m = " + Fmt(2.0 * radius_m) +
                       "]; distances are in metres from the grain centre, radius_m at first contact");
+    if (row.distance > radius_m && row.force > 0.0)
+      throw UserError(where + "distance_m: " + Fmt(row.distance) + " is beyond radius_m = " + Fmt(radius_m) +
+                      ", where the plate does not touch the grain, but force_N is " + Fmt(row.force));
     if (!rows_by_case.count(name)) result.cases_in_file.push_back(name);
     rows_by_case[name].push_back(row);
   }
@@ -125,7 +147,7 @@ CsvImport ParsePlateCurvesCsv(std::istream& in, const std::string& source,
     if (!rows_by_case.count(*case_name)) {
       std::string all;
       for (const auto& c : result.cases_in_file) all += (all.empty() ? "" : ", ") + c;
-      throw UserError("case: '" + *case_name + "' is not in " + source + " (cases: " + all + ")");
+      throw UserError("case: " + Quoted(*case_name) + " is not in " + source + " (cases: " + Cut(all) + ")");
     }
     chosen = *case_name;
   } else {
@@ -133,7 +155,7 @@ CsvImport ParsePlateCurvesCsv(std::istream& in, const std::string& source,
       std::string all;
       for (const auto& c : result.cases_in_file) all += (all.empty() ? "" : ", ") + c;
       throw UserError("case: " + source + " holds " + std::to_string(result.cases_in_file.size()) +
-                      " cases (" + all + "); choose one with the case parameter");
+                      " cases (" + Cut(all) + "); choose one with the case parameter");
     }
     chosen = result.cases_in_file.front();
   }
@@ -156,6 +178,25 @@ CsvImport ParsePlateCurvesCsv(std::istream& in, const std::string& source,
         throw UserError(source + ":" + std::to_string(members.begin()->second->line) + ": case " + chosen + ", step " +
                         std::to_string(step) + " has no row for plate " + std::to_string(a) +
                         ", which other steps of the case list (every step must list the same plates)");
+
+  bool any_force = false;
+  for (const Row& r : rows) any_force |= r.force > 0.0;
+  if (!any_force)
+    throw UserError(source + ": case " + chosen + ": every force_N is 0; a curve without force cannot be fitted");
+  long long previous = -1;
+  for (const auto& [step, members] : by_step) {
+    if (previous >= 0 && step > previous + 1)
+      result.warnings.push_back(source + ":" + std::to_string(members.begin()->second->line) + ": case " + chosen +
+                                ": steps jump from " + std::to_string(previous) + " to " + std::to_string(step) +
+                                " (allowed: steps need not be contiguous)");
+    previous = step;
+  }
+  int beyond = 0;
+  for (const Row& r : rows) beyond += r.distance > radius_m;
+  if (beyond > 0)
+    result.warnings.push_back(source + ": case " + chosen + ": " + std::to_string(beyond) +
+                              " rows have distance_m beyond radius_m = " + Fmt(radius_m) +
+                              " (the plate not yet touching; their force is 0)");
 
   PlateCurves& c = result.curves;
   c.case_name = chosen;
@@ -183,8 +224,10 @@ CsvImport ParsePlateCurvesCsv(std::istream& in, const std::string& source,
 
 CsvImport ImportPlateCurvesCsv(const std::filesystem::path& file, const std::optional<std::string>& case_name,
                                double radius_m, double youngs_modulus_Pa, double poisson_ratio) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(file, ec)) throw UserError("file: " + file.string() + " is not a regular file");
   std::ifstream in(file);
-  if (!in) throw UserError("file: cannot open '" + file.string() + "'");
+  if (!in) throw UserError("file: cannot open " + file.string());
   return ParsePlateCurvesCsv(in, file.string(), case_name, radius_m, youngs_modulus_Pa, poisson_ratio);
 }
 

@@ -60,10 +60,26 @@ class ImportPlateCurves final : public engine::StageKind {
   std::vector<ParamSpec> params() const override { return ImportTable().Specs(); }
   std::vector<InputSpec> inputs() const override { return {}; }
 
+  // The file is read when the manifest is: a malformed CSV is an input error (exit 2) naming
+  // the manifest's parameter, the file and its line, before anything runs.
+  std::optional<std::string> Check(const Json& params) const override {
+    const ImportOptions o = ImportTable().Read(params);
+    try {
+      fit::ImportPlateCurvesCsv(o.file, o.which, o.radius_m, o.youngs_modulus_Pa, o.poisson_ratio);
+    } catch (const UserError& e) {
+      const std::string why = e.what();
+      for (const char* param : {"case:", "radius_m:", "youngs_modulus_Pa:", "poisson_ratio:", "file:"})
+        if (why.rfind(param, 0) == 0) return why;
+      return "file: " + why;
+    }
+    return std::nullopt;
+  }
+
   Json Run(engine::StageContext& ctx) const override {
     const ImportOptions o = ImportTable().Read(ctx.params);
     const fit::CsvImport imported =
         fit::ImportPlateCurvesCsv(o.file, o.which, o.radius_m, o.youngs_modulus_Pa, o.poisson_ratio);
+    for (const auto& w : imported.warnings) ctx.log.Warn(w);
     const PlateCurves& c = imported.curves;
     c.Write(ctx.artifact);
     std::vector<std::int64_t> step_number(imported.step_number.begin(), imported.step_number.end());

@@ -35,7 +35,8 @@ const std::string kTwoCases =
     "uniaxial,0,6,5e-4,0\n"
     "uniaxial,1,0,4.9e-4,1.4\n"
     "\n"
-    "triaxial,0,0,5e-4,0\n";
+    "triaxial,0,0,5e-4,0\n"
+    "triaxial,1,0,4.9e-4,1.2\n";
 
 TEST(CsvImport, ReadsOneCaseInStepOrder) {
   const CsvImport c = Parse(kTwoCases, "uniaxial");
@@ -59,7 +60,7 @@ TEST(CsvImport, SeveralCasesNeedTheCaseParameter) {
       << Error(kTwoCases);
   EXPECT_NE(Error(kTwoCases, "ratio:0").find("case: 'ratio:0' is not in curves.csv (cases: uniaxial, triaxial)"),
             std::string::npos);
-  EXPECT_EQ(Parse(kTwoCases, "triaxial").curves.steps(), 1);
+  EXPECT_EQ(Parse(kTwoCases, "triaxial").curves.steps(), 2);
 }
 
 TEST(CsvImport, OneCaseNeedsNoCaseParameter) {
@@ -72,13 +73,14 @@ TEST(CsvImport, OneCaseNeedsNoCaseParameter) {
 TEST(CsvImport, BadRowsNameTheLine) {
   const std::string h = "case,step,plate,distance_m,force_N\n";
   EXPECT_EQ(Error("case,step,plate,distance,force\n"),
-            "curves.csv:1: expected the header 'case,step,plate,distance_m,force_N', got 'case,step,plate,distance,force'");
+            "curves.csv:1: expected the header 'case,step,plate,distance_m,force_N' as the first line that is not "
+            "blank or a comment; this line has 5 comma-separated fields");
   EXPECT_EQ(Error(""), "curves.csv: empty file: expected the header 'case,step,plate,distance_m,force_N'");
   EXPECT_EQ(Error(h), "curves.csv: no data rows after the header");
   EXPECT_EQ(Error(h + "u,0,0,5e-4\n"),
             "curves.csv:2: expected 5 comma-separated fields (case,step,plate,distance_m,force_N), got 4");
-  EXPECT_EQ(Error(h + "u,0,0,5e-4,1\nu,x,0,5e-4,1\n"), "curves.csv:3: step: expected an integer >= 0, got 'x'");
-  EXPECT_EQ(Error(h + "u,-1,0,5e-4,1\n"), "curves.csv:2: step: expected an integer >= 0, got '-1'");
+  EXPECT_EQ(Error(h + "u,0,0,5e-4,1\nu,x,0,5e-4,1\n"), "curves.csv:3: step: expected an integer >= 0 (below 2^31), got 'x'");
+  EXPECT_EQ(Error(h + "u,-1,0,5e-4,1\n"), "curves.csv:2: step: expected an integer >= 0 (below 2^31), got '-1'");
   EXPECT_EQ(Error(h + "u,0,12,5e-4,1\n"),
             "curves.csv:2: plate: expected an integer 0..11 (plate index of docs/design.md §3.4), got '12'");
   EXPECT_EQ(Error(h + "u,0,1.5,5e-4,1\n"),
@@ -94,6 +96,38 @@ TEST(CsvImport, BadRowsNameTheLine) {
             "curves.csv:4: case u, step 1 has no row for plate 6, which other steps of the case list (every "
             "step must list the same plates)");
   EXPECT_EQ(Error(h + ",0,0,5e-4,1\n"), "curves.csv:2: case: empty case name");
+}
+
+TEST(CsvImport, CurvesThatCannotBePlateCurvesAreRefused) {
+  const std::string h = "case,step,plate,distance_m,force_N\n";
+  EXPECT_EQ(Error(h + "u,0,0,5e-4,0\nu,1,0,4.9e-4,-2\n"),
+            "curves.csv:3: force_N: -2 is negative; plate forces are positive in compression");
+  EXPECT_EQ(Error(h + "u,0,0,5e-4,0\nu,1,0,4.9e-4,0\n"),
+            "curves.csv: case u: every force_N is 0; a curve without force cannot be fitted");
+  EXPECT_EQ(Error(h + "u,0,0,5e-4,0\nu,1,0,5.1e-4,1\n"),
+            "curves.csv:3: distance_m: 0.00051 is beyond radius_m = 0.0005, where the plate does not touch the "
+            "grain, but force_N is 1");
+  EXPECT_EQ(Error(h + "u,0,0,5e-4,0\nu,4294967296,0,4.9e-4,1\n"),
+            "curves.csv:3: step: expected an integer >= 0 (below 2^31), got '4294967296'");
+  EXPECT_EQ(Error(h + "a\x1b[2Jb,0,0,5e-4,1\n"),
+            "curves.csv:2: case: 'a\\x1b[2Jb' holds control characters or bytes that are not UTF-8");
+  EXPECT_EQ(Error(h + "a\xff,0,0,5e-4,1\n"), "curves.csv:2: case: 'a\\xff' holds control characters or bytes that are not UTF-8");
+  EXPECT_EQ(Error(h + std::string(101, 'c') + ",0,0,5e-4,1\n"),
+            "curves.csv:2: case: '" + std::string(80, 'c') + "...' is longer than 100 bytes");
+  // A long field is quoted short.
+  EXPECT_EQ(Error(h + "u,0,0,5e-4," + std::string(10000, '7') + "x\n"),
+            "curves.csv:2: force_N: expected a finite number, got '" + std::string(80, '7') + "...'");
+}
+
+TEST(CsvImport, JumpsAndPlatesBeyondTheRadiusAreWarnedAbout) {
+  const std::string h = "case,step,plate,distance_m,force_N\n";
+  const CsvImport c = Parse(h + "u,0,0,5.2e-4,0\nu,1,0,5e-4,0\nu,5,0,4.9e-4,2\n");
+  ASSERT_EQ(c.warnings.size(), 2u);
+  EXPECT_EQ(c.warnings[0], "curves.csv:4: case u: steps jump from 1 to 5 (allowed: steps need not be contiguous)");
+  EXPECT_EQ(c.warnings[1],
+            "curves.csv: case u: 1 rows have distance_m beyond radius_m = 0.0005 (the plate not yet touching; their "
+            "force is 0)");
+  EXPECT_TRUE(Parse(h + "u,0,0,5e-4,0\nu,1,0,4.9e-4,2\n").warnings.empty());
 }
 
 TEST(CsvImport, MaterialParametersAreChecked) {
