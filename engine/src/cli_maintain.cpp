@@ -188,9 +188,34 @@ int DoVerify(const std::string& cache_dir, bool repair, bool json) {
       }
     if (problem.empty()) continue;
     bad.push_back({{"key", r.key}, {"label", r.label}, {"artifact", cache->ArtifactFile(r).string()}, {"problem", problem}});
-    if (repair) to_remove.push_back(&r);
+    to_remove.push_back(&r);
   }
-  for (const TaskRecord* r : to_remove) SetAside(*cache, *r);
+  // A task recorded without input_data_sha256 (a cache written before it was recorded) cannot
+  // show what it consumed: when one of its inputs is bad it may have been computed from the
+  // bad data, so it is bad too (transitively).
+  std::set<std::string> bad_keys;
+  for (const TaskRecord* r : to_remove) bad_keys.insert(r->key);
+  for (bool grew = true; grew;) {
+    grew = false;
+    for (const auto& r : records) {
+      if (r.status != "ok" || bad_keys.count(r.key) ||
+          (r.provenance.is_object() && r.provenance.contains("input_data_sha256")))
+        continue;
+      std::string from;
+      for (auto it = r.inputs.begin(); it != r.inputs.end() && from.empty(); ++it)
+        for (const auto& k : it.value().is_array() ? it.value() : Json::array({it.value()}))
+          if (k.is_string() && bad_keys.count(k.get<std::string>())) from = k.get<std::string>();
+      if (from.empty()) continue;
+      bad.push_back({{"key", r.key}, {"label", r.label}, {"artifact", cache->ArtifactFile(r).string()},
+                     {"problem", "computed from input " + ShortKey(from) +
+                                     ", which is bad, and its provenance does not say what it consumed"}});
+      bad_keys.insert(r.key);
+      to_remove.push_back(&r);
+      grew = true;
+    }
+  }
+  if (repair)
+    for (const TaskRecord* r : to_remove) SetAside(*cache, *r);
   for (const auto& f : StrayArtifactFiles(*cache, records, LiveClaims(*cache))) {
     if (f.why == "unfinished temporary") continue;  // gc's business, not damage
     bad.push_back({{"key", ""}, {"label", "file"}, {"artifact", f.path.string()}, {"problem", f.why}});

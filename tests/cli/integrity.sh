@@ -107,4 +107,16 @@ contains out "computed from input"
 expect_exit 0 "$MPDEM" verify --repair
 contains out "removed ${key[3]:0:12}"
 rerun_expect 1 "after repairing a consumer"
+# A consumer recorded before input digests were (no input_data_sha256) whose input is found
+# bad: it may have been computed from the bad data, so verify lists it and --repair removes
+# it with its input.
+sqlite3 cache/index.sqlite "UPDATE tasks SET provenance = json_remove(provenance, '\$.input_data_sha256') WHERE key = '${key[3]}'"
+f=$(art "${key[1]}")
+flip "$f" $(( $(stat -c %s "$f") / 2 ))
+expect_exit 1 "$MPDEM" verify
+contains out "BAD ${key[1]:0:12}"
+contains out "BAD ${key[3]:0:12}"
+contains out "its provenance does not say what it consumed"
+expect_exit 0 "$MPDEM" verify --repair
+rerun_expect 2 "after repairing a consumer without input digests"
 pass "artifact integrity"

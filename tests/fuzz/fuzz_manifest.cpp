@@ -102,8 +102,8 @@ void CheckMessage(const std::string& m) {
 }  // namespace
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
-  char tmpl[] = "/tmp/mpdem-fuzz-XXXXXX";
-  if (!mkdtemp(tmpl)) std::abort();
+  std::string tmpl = (std::filesystem::temp_directory_path() / "mpdem-fuzz-XXXXXX").string();
+  if (!mkdtemp(tmpl.data())) std::abort();
   g_dir = tmpl;
   std::ofstream(g_dir / "data.csv") << "case,step,plate,distance_m,force_N\n";
   std::filesystem::create_directory(g_dir / "dir");
