@@ -155,10 +155,11 @@ TEST(ManifestErrors, DocumentsAManifestMustNotHold) {
   EXPECT_EQ(Error(R"({"stages": {"a": {"kind": "util.sleep", "sweep": {"value": [0, 1e-320]}}}})"),
             "pipelines/x.json: stages.a.sweep.value[1]: number 1e-320 is subnormal (below 2.2e-308, the smallest "
             "normal double)");
-  const std::string deep = R"({"stages": {"a": {"kind": "util.sleep", "params": {"value": )" + std::string(100000, '[');
+  const std::string deep = std::string(R"({"stages": {"a": {"kind": "util.sleep", "params": {"value": )") +
+                           std::string(100000, '[');
   EXPECT_CONTAINS(Error(deep), "pipelines/x.json: stages.a.params.value");
   EXPECT_CONTAINS(Error(deep), "nested deeper than 64 levels of arrays and objects (the limit)");
-  std::string ok = R"({"stages": {"a": {"kind": "util.sleep", "params": {"value": )" + std::string(60, '[') +
+  std::string ok = std::string(R"({"stages": {"a": {"kind": "util.sleep", "params": {"value": )") + std::string(60, '[') +
                    std::string(60, ']') + "}}}}";
   EXPECT_EQ(Build(ok).tasks.size(), 1u);
   EXPECT_CONTAINS(Error(R"({"stages": {"a": {"kind": "util.sleep", "params": {"milliseconds": 18446744073709551615}}}})"),
@@ -171,7 +172,10 @@ TEST(ManifestErrors, DocumentsAManifestMustNotHold) {
 
 TEST(ManifestErrors, SweepSizeIsLimited) {
   std::string values;
-  for (int i = 0; i < 400; ++i) values += (i ? "," : "") + std::to_string(i);
+  for (int i = 0; i < 400; ++i) {
+    if (i) values += ',';
+    values += std::to_string(i);
+  }
   const std::string e = Error(R"({"stages": {"a": {"kind": "util.sleep", "sweep": {"value": [)" + values +
                               R"(], "milliseconds": [)" + values + "]}}}}");
   EXPECT_CONTAINS(e, "stages.a.sweep: the sweep gives 160000 tasks (400 x 400); a plan may hold at most 100000 tasks");

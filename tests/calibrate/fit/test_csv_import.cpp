@@ -112,11 +112,13 @@ TEST(CsvImport, CurvesThatCannotBePlateCurvesAreRefused) {
   EXPECT_EQ(Error(h + "a\x1b[2Jb,0,0,5e-4,1\n"),
             "curves.csv:2: case: 'a\\x1b[2Jb' holds control characters or bytes that are not UTF-8");
   EXPECT_EQ(Error(h + "a\xff,0,0,5e-4,1\n"), "curves.csv:2: case: 'a\\xff' holds control characters or bytes that are not UTF-8");
-  EXPECT_EQ(Error(h + std::string(101, 'c') + ",0,0,5e-4,1\n"),
-            "curves.csv:2: case: '" + std::string(80, 'c') + "...' is longer than 100 bytes");
+  const std::string long_name(101, 'c'), long_number(10000, '7');
+  const std::string name_shown(80, 'c'), number_shown(80, '7');
+  EXPECT_EQ(Error(h + long_name + ",0,0,5e-4,1\n"),
+            "curves.csv:2: case: '" + name_shown + "...' is longer than 100 bytes");
   // A long field is quoted short.
-  EXPECT_EQ(Error(h + "u,0,0,5e-4," + std::string(10000, '7') + "x\n"),
-            "curves.csv:2: force_N: expected a finite number, got '" + std::string(80, '7') + "...'");
+  EXPECT_EQ(Error(h + "u,0,0,5e-4," + long_number + "x\n"),
+            "curves.csv:2: force_N: expected a finite number, got '" + number_shown + "...'");
 }
 
 TEST(CsvImport, JumpsAndPlatesBeyondTheRadiusAreWarnedAbout) {
