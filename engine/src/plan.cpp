@@ -45,6 +45,7 @@ std::string NearestName(const std::string& name, const std::vector<std::string>&
 namespace {
 
 std::string Suggest(const std::string& name, const std::vector<std::string>& candidates) {
+  if (name.size() > 100) return "";  // no name is that long: nothing to suggest
   const std::string n = NearestName(name, candidates);
   return n.empty() ? "" : " (did you mean '" + n + "'?)";
 }
@@ -77,6 +78,29 @@ std::string Join(const std::vector<std::string>& items, const std::string& sep) 
 
 std::string FormatBound(double b) { return FormatNumber(b); }
 
+// A JSON path for a message: escaped, each key cut after 40 bytes, the whole after 200.
+std::string ShortPath(const std::string& path) {
+  std::string out, part;
+  auto flush = [&] {
+    out += EscapeControl(part.size() > 40 ? part.substr(0, 40) + "..." : part);
+    part.clear();
+  };
+  for (char c : path) {
+    if (c == '.') {
+      flush();
+      out += '.';
+    } else {
+      part += c;
+    }
+  }
+  flush();
+  return out.size() > 200 ? out.substr(0, 200) + "..." : out;
+}
+
+// The reason part of a message, cut after 400 bytes (its quoted values are short already;
+// this bounds what a manifest's names could add).
+std::string Capped(const std::string& why) { return why.size() > 400 ? why.substr(0, 397) + "..." : why; }
+
 // Manifest-wide context for messages and file hashing.
 struct Context {
   const Registry& registry;
@@ -87,7 +111,7 @@ struct Context {
   std::set<std::string> sweep_emptied_by_set;  // stages whose every swept param got a --set
 
   [[noreturn]] void Fail(const std::string& json_path, const std::string& why) const {
-    throw UserError(display + ": " + EscapeControl(json_path) + ": " + why);
+    throw UserError(display + ": " + ShortPath(json_path) + ": " + Capped(why));
   }
   // Where a parameter value came from: the manifest path or the --set option.
   std::string Where(const std::string& stage, const std::string& param) const {
@@ -139,7 +163,7 @@ std::optional<std::string> CheckValue(const ParamSpec& p, Json& v) {
       if (!v.is_string()) return "expected a string, got " + TypeName(v) + " " + Short(v);
       if (!p.choices.empty() &&
           std::find(p.choices.begin(), p.choices.end(), v.get<std::string>()) == p.choices.end())
-        return "'" + v.get<std::string>() + "' is not one of: " + Join(p.choices, ", ") +
+        return Quoted(v.get<std::string>()) + " is not one of: " + Join(p.choices, ", ") +
                Suggest(v.get<std::string>(), p.choices);
       return std::nullopt;
     case ParamType::kArray:
@@ -261,11 +285,12 @@ class JsonPathTracker {
     for (const auto& f : frames_) {
       if (f.object) {
         if (!f.key) continue;
-        out += (out.empty() ? "" : ".") + *f.key;
+        out += (out.empty() ? "" : ".") + (f.key->size() > 40 ? f.key->substr(0, 40) + "..." : *f.key);
       } else {
         out += "[" + std::to_string(f.index) + "]";
       }
     }
+    if (out.size() > 200) out = out.substr(0, 200) + "...";
     return out.empty() ? "(root)" : EscapeControl(out);
   }
   std::size_t depth() const { return frames_.size(); }
@@ -449,7 +474,7 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
     d.name = name;
     d.kind = registry.Find(kind_name);
     if (!d.kind)
-      ctx.Fail(path + ".kind", "unknown stage kind '" + kind_name + "'" +
+      ctx.Fail(path + ".kind", "unknown stage kind " + Quoted(kind_name) +
                                    Suggest(kind_name, registry.Names()) + "; `mpdem stages` lists them");
     d.specs = d.kind->params();
     d.input_specs = d.kind->inputs();
@@ -458,7 +483,7 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
       d.params = s["params"];
       for (auto p = d.params.begin(); p != d.params.end(); ++p)
         if (!FindSpec(d, p.key()))
-          ctx.Fail(ctx.Where(name, p.key()), "unknown parameter '" + p.key() + "' of " + kind_name +
+          ctx.Fail(ctx.Where(name, p.key()), "unknown parameter " + Quoted(p.key()) + " of " + kind_name +
                                                  Suggest(p.key(), SpecNames(d)));
     }
     if (s.contains("sweep")) {
@@ -470,7 +495,7 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
       for (auto p = sw.begin(); p != sw.end(); ++p) {
         const std::string sp = path + ".sweep." + p.key();
         if (!FindSpec(d, p.key()))
-          ctx.Fail(sp, "unknown parameter '" + p.key() + "' of " + kind_name + Suggest(p.key(), SpecNames(d)));
+          ctx.Fail(sp, "unknown parameter " + Quoted(p.key()) + " of " + kind_name + Suggest(p.key(), SpecNames(d)));
         if (d.params.contains(p.key())) ctx.Fail(sp, "also given in params (sweep it or set it, not both)");
         if (!p.value().is_array()) ctx.Fail(sp, "expected an array of values, got " + TypeName(p.value()));
         if (p.value().empty()) ctx.Fail(sp, "empty sweep (no values)");
@@ -486,7 +511,7 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
         if (!spec) {
           std::vector<std::string> roles;
           for (const auto& i : d.input_specs) roles.push_back(i.role);
-          ctx.Fail(rp, "unknown input role '" + r.key() + "' of " + kind_name + Suggest(r.key(), roles) +
+          ctx.Fail(rp, "unknown input role " + Quoted(r.key()) + " of " + kind_name + Suggest(r.key(), roles) +
                            (roles.empty() ? " (this kind takes no inputs)" : " (roles: " + Join(roles, ", ") + ")"));
         }
         std::vector<std::string> ups;
@@ -503,13 +528,13 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
         // Wildcard roles (util.*): a single name maps, a list fans in.
         const bool many = spec->role == "*" ? r.value().is_array() : spec->many;
         if (!many && ups.size() != 1)
-          ctx.Fail(rp, "role '" + r.key() + "' takes exactly one stage (got " + std::to_string(ups.size()) + ")");
+          ctx.Fail(rp, "role " + Quoted(r.key()) + " takes exactly one stage (got " + std::to_string(ups.size()) + ")");
         for (const auto& u : ups)
           if (!manifest["stages"].contains(u))
-            ctx.Fail(rp, "unknown input stage '" + u + "'" + Suggest(u, stage_names));
+            ctx.Fail(rp, "unknown input stage " + Quoted(u) + Suggest(u, stage_names));
         std::set<std::string> seen;
         for (const auto& u : ups)
-          if (!seen.insert(u).second) ctx.Fail(rp, "stage '" + u + "' listed twice");
+          if (!seen.insert(u).second) ctx.Fail(rp, "stage " + Quoted(u) + " listed twice");
         d.inputs[r.key()] = {ups, many};
       }
     }

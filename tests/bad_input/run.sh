@@ -88,6 +88,20 @@ printf '{"stages": {"a\\u0000b": {"kind": "util.sleep"}}}\n' > nul.json
 refuse 'stages.a\x00b: stage names may not' run nul.json
 printf '{"stages": {"a\\u001b[31mred": {"kind": "util.sleep"}}}\n' > esc.json
 refuse 'stages.a\x1b[31mred' run esc.json
+# Names 100 kB long (kind, parameter, duplicate key, top-level key, choice): messages stay short.
+K=$(head -c 100000 /dev/zero | tr '\0' k)
+printf '{"stages": {"a": {"kind": "%s"}}}' "$K" > k1.json
+refuse "stages.a.kind: unknown stage kind 'kkkk" run k1.json
+printf '{"stages": {"a": {"kind": "util.sleep", "params": {"%s": 1}}}}' "$K" > k2.json
+refuse "unknown parameter 'kkkk" run k2.json
+printf '{"stages": {"a": {"kind": "util.sleep", "params": {"%s": 1, "%s": 2}}}}' "$K" "$K" > k3.json
+refuse "duplicate key" run k3.json
+printf '{"%s": 1, "stages": {}}' "$K" > k4.json
+refuse "unknown key" run k4.json
+printf '{"stages": {"a": {"kind": "util.crash", "params": {"mode": "%s"}}}}' "$K" > k5.json
+refuse "is not one of: abort, segfault" run k5.json
+printf '{"stages": {"a": {"kind": "util.sleep", "inputs": {"x": "%s"}}}}' "$K" > k6.json
+refuse "unknown input stage 'kkkk" run k6.json
 # Options.
 for t in inf 1e300 nan -1; do refuse "--task-timeout" run good.json --task-timeout "$t"; done
 refuse "--cache: an empty path is not a cache directory" run good.json --cache ''

@@ -1,6 +1,6 @@
 // libFuzzer harness for the plate-curve CSV import (import.plate_curves): the input is the
-// file's content. Every rejection must be a UserError whose message is one line of bounded
-// length; an accepted file must give curves a fit can use (finite, non-negative forces,
+// file's content. Every rejection must be a UserError whose message is one line of at most
+// 700 bytes; an accepted file must give curves a fit can use (finite, non-negative forces,
 // distances in (0, 2R], at least one force > 0). Anything else is a finding.
 #include <cmath>
 #include <cstdint>
@@ -39,7 +39,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (!any) std::abort();
   } catch (const mpdem::UserError& e) {
     const std::string m = e.what();
-    if (m.find('\n') != std::string::npos || m.size() > 2000) {
+    if (m.find('\n') != std::string::npos || m.size() > 700) {
       std::fprintf(stderr, "bad message (%zu bytes): %.300s\n", m.size(), m.c_str());
       std::abort();
     }

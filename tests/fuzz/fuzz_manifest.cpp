@@ -1,6 +1,6 @@
 // libFuzzer harness for the manifest parser and planner: the input is manifest text (JSON),
 // optionally followed by a NUL byte and NUL-separated --set options. Every rejection must be a
-// UserError whose message is one line of bounded length; anything else (another exception,
+// UserError whose message is one line of at most 700 bytes; anything else (another exception,
 // a crash, a sanitizer report) is a finding.
 //
 // The planner is generic over stage kinds: the harness registers two kinds whose parameters
@@ -93,7 +93,7 @@ const mpdem::engine::Registry& TheRegistry() {
 std::filesystem::path g_dir;
 
 void CheckMessage(const std::string& m) {
-  if (m.find('\n') != std::string::npos || m.size() > 2000) {
+  if (m.find('\n') != std::string::npos || m.size() > 700) {
     std::fprintf(stderr, "bad message (%zu bytes): %.300s\n", m.size(), m.c_str());
     std::abort();
   }
