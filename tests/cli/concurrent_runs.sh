@@ -12,7 +12,7 @@ p2=$!
 s1=0; s2=0
 wait "$p1" || s1=$?
 wait "$p2" || s2=$?
-[ "$s1" = 0 ] && [ "$s2" = 0 ] || { echo "--- first run"; cat one.err; echo "--- second run"; cat two.err; }
+if [ "$s1" != 0 ] || [ "$s2" != 0 ]; then echo "--- first run"; cat one.err; echo "--- second run"; cat two.err; fi
 expect_eq 0 "$s1" "first run exit"
 expect_eq 0 "$s2" "second run exit"
 computed=$(( $(count computed one.json) + $(count computed two.json) ))

@@ -18,7 +18,7 @@ kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 sleep 0.3
 # The workers died with the scheduler (PR_SET_PDEATHSIG): nothing computes any more.
-pgrep -f "$MPDEM run k9.json" >/dev/null && fail "workers survived the kill"
+if pgrep -f "$MPDEM run k9.json" >/dev/null; then fail "workers survived the kill"; fi
 # Nothing half-written is recorded: verify passes on what was published.
 expect_exit 0 "$MPDEM" verify
 expect_exit 0 "$MPDEM" run k9.json -j 2 --json

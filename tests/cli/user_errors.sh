@@ -6,7 +6,7 @@ check() {  # check EXPECTED_FRAGMENT MPDEM_ARGS...
   expect_exit 2 "$MPDEM" "$@"
   [ "$(wc -l < "$WORK/err")" = 1 ] || { cat "$WORK/err"; fail "expected one line on stderr for: $*"; }
   contains "$WORK/err" "$want"
-  [ -e "$MPDEM_CACHE" ] && fail "cache written for a rejected input: $*"
+  expect_absent "$MPDEM_CACHE" "cache written for a rejected input: $*"
   return 0
 }
 printf '{\n  "stages": {\n    "a": {"kind": "util.sleep",}\n  }\n}\n' > pipelines/bad.json
@@ -44,7 +44,7 @@ check "stages: cycle: a -> b -> a" plan pipelines/x.json
 touch afile
 expect_exit 2 "$MPDEM" run pipelines/ok.json --cache afile/cache
 contains "$WORK/err" "cache directory"
-[ -e pipelines/ok.lock.json ] && fail "lock written although the cache was unusable"
+expect_absent pipelines/ok.lock.json "lock written although the cache was unusable"
 # A valid manifest still runs after all that.
 expect_exit 0 "$MPDEM" run pipelines/ok.json -q
 pass "user errors"

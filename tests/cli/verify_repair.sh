@@ -17,7 +17,7 @@ contains out "BAD ${key:0:12}"
 contains out "file_sha256 mismatch"
 expect_exit 0 "$MPDEM" verify --repair
 contains out "removed ${key:0:12}"
-[ -f "$file" ] && fail "bad artifact not removed"
+expect_absent "$file" "bad artifact not removed"
 expect_exit 0 "$MPDEM" run m.json --json
 expect_eq 1 "$(count computed out)" "recomputed after repair"
 expect_eq "$key" "$(jq -r '.tasks[] | select(.status == "computed") | .key' out)" "the repaired task"

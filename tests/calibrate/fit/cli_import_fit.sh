@@ -23,7 +23,7 @@ cat > fit.json <<JSON
   }
 }
 JSON
-fail() { echo "FAIL: $*" >&2; exit 1; }
+source "$source_dir/tests/lib/checks.sh"
 
 "$mpdem" run fit.json --cache cache -q || fail "run exited $?"
 summary="$("$mpdem" show fit --json --cache cache)"
@@ -41,10 +41,10 @@ set -e
 [ "$rc" -eq 2 ] || fail "bad free parameter: exit $rc, expected 2"
 grep -q "stages.fit.params" <<<"$err" && grep -q "unknown parameter 'q'" <<<"$err" || fail "message: $err"
 
-# A case that is not in the file fails the import task with the file's case list.
-set +e
-err="$("$mpdem" run fit.json --cache cache --set 'curves.case=nonsense' 2>&1)"; rc=$?
-set -e
-[ "$rc" -ne 0 ] || fail "unknown case accepted"
-grep -q "is not in" <<<"$err" || fail "message: $err"
+# A case that is not in the file fails the import task (exit 1: a task failed) with the file's
+# case list; its dependent fit is skipped.
+expect_exit 1 "$mpdem" run fit.json --cache cache --set 'curves.case=nonsense' --json
+contains err "case: 'nonsense' is not in"
+expect_eq failed "$(jq -r '.tasks[] | select(.stage == "curves") | .status' out)" "import task status"
+expect_eq skipped "$(jq -r '.tasks[] | select(.stage == "fit") | .status' out)" "fit task status"
 echo "ok"
