@@ -37,19 +37,20 @@ for bad in 0 -1 two; do
   contains "$WORK/err" "--rounds needs a positive integer, got '$bad'"
 done
 # The side-by-side comparison runs mpdem's one-thread run and LAMMPS's one-rank run on the same
-# CPU, round r on CPU (r - 1) mod nproc, and reports the ratio per CPU.
-if command -v lmp > /dev/null && command -v mpirun > /dev/null; then
-  expect_exit 0 bash "$side_by_side" "$MPDEM" --quick --rounds 2 --json "$WORK/raw.jsonl"
-  cp "$WORK/out" "$WORK/table"
-  contains "$WORK/table" "DEM, one thread and one rank on the same CPU, by CPU: CPU 0: 1 round(s)"
-  last_cpu=$(( $(nproc) > 1 ? 1 : 0 ))
-  for round in 1 2; do
-    cpu=$(( (round - 1) % $(nproc) ))
-    expect_eq "\"$cpu\"" "$(jq -s "map(select(.kernel == \"dem\" and .round == $round and .threads == 1))[0].core.allowed_cpus" "$WORK/raw.jsonl")" \
-      "round $round: the one-thread mpdem run pinned to CPU $cpu"
-    expect_eq "\"$cpu\"" "$(jq -s "map(select(.kernel == \"dem\" and .round == $round and .ranks == 1))[0].cpus" "$WORK/raw.jsonl")" \
-      "round $round: the one-rank LAMMPS run on CPU $cpu"
-  done
-  contains "$WORK/table" "CPU $last_cpu: 1 round(s)"
-fi
+# CPU, round r on CPU (r - 1) mod nproc, and reports the ratio per CPU. LAMMPS and mpirun are
+# dependencies (cmake/install-deps.sh): without them the comparison is not checked, so fail.
+require_tool lmp lammps
+require_tool mpirun openmpi-bin
+expect_exit 0 bash "$side_by_side" "$MPDEM" --quick --rounds 2 --json "$WORK/raw.jsonl"
+cp "$WORK/out" "$WORK/table"
+contains "$WORK/table" "DEM, one thread and one rank on the same CPU, by CPU: CPU 0: 1 round(s)"
+last_cpu=$(( $(nproc) > 1 ? 1 : 0 ))
+for round in 1 2; do
+  cpu=$(( (round - 1) % $(nproc) ))
+  expect_eq "\"$cpu\"" "$(jq -s "map(select(.kernel == \"dem\" and .round == $round and .threads == 1))[0].core.allowed_cpus" "$WORK/raw.jsonl")" \
+    "round $round: the one-thread mpdem run pinned to CPU $cpu"
+  expect_eq "\"$cpu\"" "$(jq -s "map(select(.kernel == \"dem\" and .round == $round and .ranks == 1))[0].cpus" "$WORK/raw.jsonl")" \
+    "round $round: the one-rank LAMMPS run on CPU $cpu"
+done
+contains "$WORK/table" "CPU $last_cpu: 1 round(s)"
 pass "bench dem"

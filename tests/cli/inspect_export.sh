@@ -42,7 +42,10 @@ contains view/pts.xmf 'TopologyType="Polyvertex" NumberOfElements="5"'
 contains view/pts.xmf 'pts.h5:/points/position_m'
 contains view/pts.xmf 'AttributeType="Vector"'
 contains view/pts.xmf 'Name="index" AttributeType="Scalar"'
-if command -v h5ls > /dev/null; then h5ls -r view/pts.h5 | grep -q position_m || fail "h5ls"; fi
+# The copy is a valid HDF5 file that HDF5's own tools read.
+require_tool h5ls hdf5-tools
+h5ls -r view/pts.h5 > h5ls.txt || fail "h5ls cannot read view/pts.h5"
+contains h5ls.txt "/points/position_m"
 sum_key=$(jq -r '.tasks[] | select(.stage == "sum") | .key' "$WORK/m.lock.json")
 expect_exit 2 "$MPDEM" export "$sum_key" --format xdmf -o view/none.xmf
 contains err "declares no point sets"
@@ -63,6 +66,6 @@ contains out "would remove"
 [ -f "cache/artifacts/${key:0:2}/${key}.h5.999999.tmp" ] || fail "dry run removed a file"
 expect_exit 0 "$MPDEM" gc
 contains out "unfinished temporary"
-[ -f "cache/artifacts/${key:0:2}/${key}.h5.999999.tmp" ] && fail "gc left the temporary"
+expect_absent "cache/artifacts/${key:0:2}/${key}.h5.999999.tmp" "gc left the temporary"
 expect_exit 0 "$MPDEM" verify
 pass "inspect and export"
