@@ -9,3 +9,5 @@ foreach(name ${MPDEM_CLI_TESTS})
 endforeach()
 # Two threads and two LAMMPS ranks (see tests/CMakeLists.txt).
 set_tests_properties(cli.bench_dem PROPERTIES PROCESSORS 2)
+# Status 77: a SIMD variant this CPU cannot run was not compared (reported as skipped).
+set_tests_properties(cli.simd_variants PROPERTIES SKIP_RETURN_CODE 77)

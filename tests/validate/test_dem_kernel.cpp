@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <string>
 
 #include "dem/cpu_simd.h"
 #include "dem/grain_law.h"
@@ -67,6 +68,22 @@ Records GrainRecords(const std::vector<double>& x, const std::vector<double>& y,
   }
   return r;
 }
+
+// The variant tests compare every SIMD clone this process runs (detail::CpuSimdLevel(), which
+// MPDEM_SIMD may lower). A clone the CPU cannot run is not compared: such a test ends as skipped
+// (after its comparisons), naming the clones, so that a run on a CPU without AVX-512 shows as
+// incomplete instead of passing.
+std::string VariantsNotCompared() {
+  const char* names[] = {"baseline", "avx2", "avx512"};
+  std::string missing;
+  for (int v = static_cast<int>(detail::CpuSimdLevel()) + 1; v < 3; ++v)
+    missing += (missing.empty() ? "" : ", ") + std::string(names[v]);
+  return missing;
+}
+#define SKIP_IF_VARIANTS_NOT_COMPARED()                                                \
+  if (const std::string missing = VariantsNotCompared(); !missing.empty())             \
+  GTEST_SKIP() << "SIMD variant(s) " << missing                                        \
+               << " not compared: this CPU (or MPDEM_SIMD) does not run them"
 
 Walls NoWalls() {
   Walls w;
@@ -242,6 +259,7 @@ TEST(DemKernel, VectorPowVariantsGiveTheSameBits) {
             << "variant " << v << " x " << x[k] << " p " << p;
     }
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // Pass 3's pair sums: per grain, the pairs where it is the upper grain (-F, +arm, +k), then the
@@ -315,6 +333,7 @@ TEST(DemKernel, PairSumsFollowTheListsAndGiveTheSameBitsInEveryVariant) {
     EXPECT_EQ(std::memcmp(sums.data(), expected.data(), sums.size() * sizeof(double)), 0)
         << "variant " << variant;
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // The vectorised pair passes give the same bits in every compiled variant (baseline x86-64,
@@ -421,6 +440,7 @@ TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
           << "variant " << v;
     }
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // Pass 1's law with one grain per SIMD lane: every compiled variant gives, lane by lane, the
@@ -485,6 +505,7 @@ TEST(DemKernel, GrainLawLanesAreTheLawGrainByGrain) {
                 0)
           << "variant " << v;
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // Pass 3's wall contacts, one per SIMD lane: every compiled variant gives the same bits, for
@@ -580,6 +601,7 @@ TEST(DemKernel, WallForceVariantsGiveTheSameBits) {
       }
     }
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // Pass 3's per-grain loops (grain_update.h): the wall screen is the shortcut rules grain by
@@ -694,6 +716,7 @@ TEST(DemKernel, PassThreeGrainLoopsAreTheScalarRulesInEveryVariant) {
       EXPECT_EQ(moved, want_moved) << where;
     }
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 TEST(DemKernel, GrainBetweenTwoWallsGivesPlateForce) {
