@@ -1,6 +1,7 @@
 # Tests of the DEM die compaction and the comparison with reference data (docs/design.md §6).
 add_executable(validate_dem_tests
   test_dem_kernel.cpp
+  test_dem_physics.cpp
   test_compaction.cpp
   test_compare.cpp)
 target_link_libraries(validate_dem_tests PRIVATE mpdem::validate GTest::gtest_main)

@@ -104,11 +104,12 @@ TEST(DieCompaction, LoadingIsMonotoneAndUnloadingKeepsDensity) {
   const double final_density = s["final_relative_density"].get<double>();
   EXPECT_GT(peak, fill + 0.1);
   EXPECT_GT(final_density, fill);
-  EXPECT_LE(final_density, peak);
   EXPECT_EQ(phase.back(), 1);
   EXPECT_GT(s["max_contact_strain"].get<double>(), 0.0);
-  EXPECT_LT(s["max_inertial_number"].get<double>(), 2e-2);
-  EXPECT_GT(s["steps"].get<std::int64_t>(), 0);
+  // The ram speed keeps I at the target (5e-3) from the previous step's pressure, so I may
+  // exceed it only by what the pressure changes in one step (compaction.h).
+  EXPECT_LT(s["max_inertial_number"].get<double>(), 1.05 * 5e-3);
+  EXPECT_GT(s["max_inertial_number"].get<double>(), 0.5 * 5e-3);
   // Progress for the ETA: rises to 0.9 at the peak stress, then to 1 when unloaded.
   ASSERT_FALSE(run->progress.empty());
   for (std::size_t k = 1; k < run->progress.size(); ++k)

@@ -864,39 +864,6 @@ TEST(DemKernel, RandomLoosePackingIsSeededAndOverlapFree) {
 
 // Memory of the maximum overlap: unloading follows the stiffer path and leaves a permanent
 // flattening eps_max (1 - 1/S); S = 1 is the virgin (elastic) law.
-TEST(DemKernel, UnloadingFollowsTheStifferPath) {
-  for (double s : {1.0, 10.0}) {
-    Options o;
-    o.unloading_stiffness_ratio = s;
-    Walls w = NoWalls();
-    w.bottom = w.ram = true;
-    w.bottom_z_m = -kR;
-    w.ram_z_m = kR * (1.0 - 0.1);
-    System system(o, LawSetup{}, w, {0.0}, {0.0}, {0.0}, {kR});
-    system.ComputeForces(1);
-    const double loaded = system.loads().ram_force_N;
-    w.ram_z_m = kR * (1.0 - 0.09);  // back off by strain 0.01
-    system.walls() = w;
-    system.ComputeForces(1);
-    const double unloaded = system.loads().ram_force_N;
-    // Virgin force at strain 0.09 and at the effective strain 0.1 - S * 0.01.
-    const double eps_eff = std::max(0.1 - s * 0.01, 0.09 - 0.1 * (1 - 1 / s));
-    const double strains[2] = {0.0, eps_eff};
-    double f[2];
-    law::PlateForces(LawSetup{}.parameters, law::Variant::kSeed, GrainOf(o, kR), true, strains, 2,
-                     f);
-    EXPECT_NEAR(unloaded, f[1], 1e-9 * loaded) << "S = " << s;
-    if (s > 1) {
-      EXPECT_LT(unloaded, 0.5 * loaded);
-      // Separated once the ram backs off by more than eps_max / S.
-      w.ram_z_m = kR * (1.0 - 0.1 + 0.0101);
-      system.walls() = w;
-      system.ComputeForces(1);
-      EXPECT_EQ(system.loads().ram_force_N, 0.0);
-    }
-  }
-}
-
 TEST(DemKernel, OptionsValidationNamesTheField) {
   Options o;
   o.poisson_ratio = 0.7;

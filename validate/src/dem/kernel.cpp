@@ -155,6 +155,15 @@ void System::SetVelocity(int i, double vx_m_per_s, double vy_m_per_s, double vz_
   g[kVz] = vz_m_per_s;
 }
 
+void System::SetPosition(int i, double x_m, double y_m, double z_m) {
+  MPDEM_ASSERT(i >= 0 && i < size_, "grain index out of range");
+  double* g = Position(i);
+  g[kX] = x_m;
+  g[kY] = y_m;
+  g[kZ] = z_m;
+  moved_past_skin_ = true;  // the list may no longer hold every pair in range
+}
+
 double System::EffectiveStrain(double strain, float strain_max) const {
   const double s = options_.unloading_stiffness_ratio;
   return detail::EffectiveStrain(strain, strain_max, s, 1.0 - 1.0 / s);

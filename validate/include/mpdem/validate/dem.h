@@ -170,6 +170,9 @@ class System {
   const std::vector<double>& fy() const { return fy_; }
   const std::vector<double>& fz() const { return fz_; }
   void SetVelocity(int i, double vx_m_per_s, double vy_m_per_s, double vz_m_per_s);
+  // Moves grain i (tests that prescribe a contact's strain path); the next force evaluation
+  // rebuilds the neighbour list, which keeps the history of every pair still in range.
+  void SetPosition(int i, double x_m, double y_m, double z_m);
   double Mass(int i) const;  // scaled mass (kg)
 
   // Serial, fixed order: kinetic energy, coordination, overlaps.
