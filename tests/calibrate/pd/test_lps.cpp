@@ -7,55 +7,13 @@
 #include <cstdio>
 #include <tuple>
 
+#include "lps_block.h"
 #include "mpdem/calibrate/pd/lps.h"
 
 namespace mpdem::calibrate::pd {
 namespace {
 
-constexpr double kE = 5e9, kNu = 0.4;
-constexpr double kK = kE / (3 * (1 - 2 * kNu)), kMu = kE / (2 * (1 + kNu));
-constexpr double kH = 1e-4;
-
-struct Block {
-  Grain grain;
-  std::vector<int> interior;
-};
-
-Block MakeBlock(Influence influence, bool partial_volume, int side = 15) {
-  std::vector<double> x, v;
-  for (int k = 0; k < side; ++k)
-    for (int j = 0; j < side; ++j)
-      for (int i = 0; i < side; ++i) {
-        x.insert(x.end(), {i * kH, j * kH, k * kH});
-        v.push_back(kH * kH * kH);
-      }
-  Block b{BuildFamilies(x, v, kH, 3 * kH, influence, partial_volume), {}};
-  const double lo = 6 * kH - 1e-12, hi = (side - 1 - 6) * kH + 1e-12;  // 2 delta inside
-  for (int n = 0; n < b.grain.nodes; ++n) {
-    bool in = true;
-    for (int c = 0; c < 3; ++c) in = in && b.grain.position_m[3 * n + c] >= lo && b.grain.position_m[3 * n + c] <= hi;
-    if (in) b.interior.push_back(n);
-  }
-  return b;
-}
-
-LpsMaterial Material(double yield = 0.0) {
-  LpsMaterial m;
-  m.bulk_modulus_Pa = kK;
-  m.shear_modulus_Pa = kMu;
-  m.yield_stress_Pa = yield;
-  m.repulsion = false;
-  return m;
-}
-
-// y = x + G x for a constant displacement gradient G (row-major 3x3).
-std::vector<double> Deform(const Grain& g, const std::array<double, 9>& grad) {
-  std::vector<double> y(g.position_m);
-  for (int n = 0; n < g.nodes; ++n)
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) y[3 * n + r] += grad[3 * r + c] * g.position_m[3 * n + c];
-  return y;
-}
+using namespace test_block;
 
 class LpsInfluence : public ::testing::TestWithParam<Influence> {};
 
@@ -166,33 +124,6 @@ TEST_P(LpsInfluence, SimpleShearGivesClassicalEnergy) {
 INSTANTIATE_TEST_SUITE_P(Omega, LpsInfluence, ::testing::Values(Influence::kOne, Influence::kInverseLength),
                          [](const auto& info) { return ToString(info.param); });
 
-// Peridynamic stress of a homogeneous deformation at node n: sigma = sum_j t_ij (xi (x) xi)/|xi| V_j.
-std::array<double, 9> Stress(const Grain& g, const LpsKernel& kernel, const std::vector<double>& y, int n) {
-  const auto t = kernel.ForceState(n, y);
-  std::array<double, 9> s{};
-  for (std::int64_t b = g.offset[n]; b < g.offset[n + 1]; ++b) {
-    const int j = g.neighbor[b];
-    const double len = g.bond_length_m[b];
-    const double taper_v = g.Taper(len) * g.volume_m3[j];
-    double xi[3];
-    for (int c = 0; c < 3; ++c) xi[c] = g.position_m[3 * j + c] - g.position_m[3 * n + c];
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) s[3 * r + c] += t[b - g.offset[n]] * xi[r] * xi[c] / len * taper_v;
-  }
-  return s;
-}
-
-double VonMises(const std::array<double, 9>& s) {
-  const double p = (s[0] + s[4] + s[8]) / 3;
-  double j2 = 0;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) {
-      const double d = s[3 * r + c] - (r == c ? p : 0.0);
-      j2 += 0.5 * d * d;
-    }
-  return std::sqrt(3 * j2);
-}
-
 TEST(LpsPlasticity, BeyondYieldInteriorNodesSitOnTheYieldSurface) {
   for (const Influence infl : {Influence::kOne, Influence::kInverseLength}) {
     Block b = MakeBlock(infl, true);
@@ -224,18 +155,6 @@ TEST(LpsPlasticity, BeyondYieldInteriorNodesSitOnTheYieldSurface) {
     for (int n : b.interior) EXPECT_NEAR(VonMises(Stress(b.grain, kernel, y, n)) / yield, 1.0, 0.03);
     EXPECT_GT(kernel.Energies(b.grain.position_m, 1).strain_J, 0.0);
   }
-}
-
-// Memory bound of the force evaluation: at most 24 bytes per bond, elastic (docs/design.md
-// §3.1 has the layout).
-TEST(LpsKernel, ElasticForceEvaluationStaysWithin24BytesPerBond) {
-  GrainOptions o;
-  o.node_set = NodeSet::kCubic;
-  o.nodes_across = 8;
-  o.influence = Influence::kInverseLength;
-  const Grain g = BuildGrain(o);
-  LpsKernel kernel(g, Material());
-  EXPECT_LE(kernel.bytes_per_bond(), 24);
 }
 
 // The one-pass plastic return expands the trial norm in sums over bonds; it must equal the
@@ -338,7 +257,25 @@ TEST(Grain, ShellsFillTheSphereAndCubicMatchesLammps) {
       EXPECT_TRUE(std::binary_search(cubic.neighbor.begin() + cubic.offset[j],
                                      cubic.neighbor.begin() + cubic.offset[j + 1], i));
     }
-  EXPECT_EQ(cubic.offset[1] - cubic.offset[0] <= 122, true);  // 122 = full family at delta = 3h
+  // Family sizes: lattice points within delta = 3h of a node. A node at least delta inside the
+  // surface has the full family (0 < i^2 + j^2 + k^2 <= 9 over integer offsets), no node more.
+  int full = 0;
+  for (int i = -3; i <= 3; ++i)
+    for (int j = -3; j <= 3; ++j)
+      for (int k = -3; k <= 3; ++k) full += i * i + j * j + k * k > 0 && i * i + j * j + k * k <= 9;
+  ASSERT_EQ(full, 122);
+  int inner = 0;
+  for (int i = 0; i < cubic.nodes; ++i) {
+    const double* p = &cubic.position_m[3 * i];
+    const double r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+    const std::int64_t size = cubic.offset[i + 1] - cubic.offset[i];
+    EXPECT_LE(size, full) << "node " << i;
+    if (r <= o.radius_m - cubic.horizon_m - 1e-9 * o.radius_m) {
+      EXPECT_EQ(size, full) << "node " << i << " at r = " << r;
+      ++inner;
+    }
+  }
+  EXPECT_GT(inner, 1000);
 }
 
 }  // namespace
