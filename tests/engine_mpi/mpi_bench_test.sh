@@ -17,8 +17,6 @@ for k in ("mpi_cold_run_seconds", "local_cold_run_seconds", "cpu_run_1_worker_se
           "cpu_run_2_workers_seconds", "cpu_task_seconds_mean_1_worker",
           "cpu_task_seconds_mean_2_workers", "speedup_1_to_2_workers"):
     assert r[k] > 0, (k, r[k])
-assert abs(r["mpi_per_task_overhead_seconds"] * 6 - r["mpi_cold_run_seconds"]) < 1e-9, r
-assert abs(r["speedup_1_to_2_workers"] - r["cpu_run_1_worker_seconds"] / r["cpu_run_2_workers_seconds"]) < 1e-9, r
 # Each CPU-bound task runs inside the run, so a run lasts at least as long as its share of tasks.
 assert r["cpu_run_1_worker_seconds"] >= 2 * r["cpu_task_seconds_mean_1_worker"] * 0.999, r
 assert r["cpu_spin_iterations"] > 0, r

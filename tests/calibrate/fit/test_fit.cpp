@@ -54,7 +54,8 @@ TEST(FitOptions, ValidationNamesTheField) {
     } catch (const UserError& e) {
       return e.what();
     }
-    return "(parsed without an error)";
+    ADD_FAILURE() << "parsed without an error: " << params.dump();
+    return "";
   };
   EXPECT_EQ(parse_error(Json{{"free", {"A", "q"}}}),
             "free[1]: unknown parameter 'q' (expected one of A, p, m, beta, hertz_scale)");
