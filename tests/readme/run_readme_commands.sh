@@ -11,9 +11,12 @@
 #     pipeline takes minutes cold; the smoke pipeline is the same chain at tiny sizes).
 #   Other make targets (`make bench`) run as they are, from the source tree, on the build under test.
 # `build/bin/mpdem` is the executable under test. A command that should fail is written
-# `! command` in the documentation (bash negation), so its failure is checked too.
+# `! command` in the documentation (bash negation); when its comment names the status ("exit
+# status 2") exactly that status is required. What a comment or the text promises about a
+# command's result is checked too (check_claim below), not only that it succeeds.
 # Usage: run_readme_commands.sh SOURCE_DIR MPDEM_EXE
 set -euo pipefail
+source "$(cd "$(dirname "$0")/../lib" && pwd)/checks.sh"
 src=$1      # source tree
 exe=$2      # path of the mpdem executable under test
 build=$(dirname "$(dirname "$exe")")
@@ -27,6 +30,33 @@ cd "$work"
 
 docs=("$src/README.md")
 for f in "$src"/docs/*.md; do [ -e "$f" ] && docs+=("$f"); done
+
+# check_claim COMMAND STDOUT STDERR: what the documentation says about COMMAND's result.
+check_claim() {
+  case "$1" in
+    *"mpdem run pipelines/smoke.json --json")  # "second run: every task cached"
+      python3 - "$2" <<'PY' || fail "the second run of the smoke pipeline recomputed tasks"
+import json, sys
+tasks = json.load(open(sys.argv[1]))["tasks"]
+assert tasks and all(t["status"] == "cached" for t in tasks), [(t["label"], t["status"]) for t in tasks]
+PY
+      ;;
+    *"mpdem plan pipelines/smoke.json")  # tasks, keys, cached or not
+      contains "$2" "cached" ;;
+    *"mpdem show fit")  # the fitted parameters
+      contains "$2" "parameters" ;;
+    *"mpdem report pipelines/smoke.json -o out/smoke")
+      expect_nonempty out/smoke/index.html
+      expect_nonempty out/smoke/summary.md ;;
+    *"mpdem reproduce pipelines/smoke.lock.json"*)
+      contains "$2" "reproduced" ;;
+    *"mpdem drift --baseline data/baselines/smoke.json pipelines/smoke.lock.json")
+      contains "$2" "against data/baselines/smoke.json: ok"
+      lacks_match "$2" " drift$" ;;
+    *"mpdem verify")
+      contains "$2" ", 0 bad" ;;
+  esac
+}
 
 n=0
 for doc in "${docs[@]}"; do
@@ -45,13 +75,22 @@ for doc in "${docs[@]}"; do
     n=$((n + 1))
     echo "readme[$n] $name: $cmd"
     start=$SECONDS
+    # A documented failure with its status named: that status exactly.
+    want=0
+    if [[ "$cmd" == "! "* && "$line" =~ \#.*exit\ status\ ([0-9]+) ]]; then
+      want=${BASH_REMATCH[1]}
+      cmd=${cmd#"! "}
+    fi
     # stdin from /dev/null: a command that reads stdin (mpirun does) must not eat the lines
     # of the block that follow it.
-    if ! bash -c "$cmd" < /dev/null > "$work/cmd_$n.log" 2>&1; then
-      echo "readme: command failed ($name): $cmd" >&2
-      tail -n 40 "$work/cmd_$n.log" >&2
+    rc=0
+    bash -c "$cmd" < /dev/null > "$work/cmd_$n.out" 2> "$work/cmd_$n.err" || rc=$?
+    if [ "$rc" != "$want" ]; then
+      echo "readme: command exited $rc, expected $want ($name): $cmd" >&2
+      tail -n 40 "$work/cmd_$n.out" "$work/cmd_$n.err" >&2
       exit 1
     fi
+    check_claim "$cmd" "$work/cmd_$n.out" "$work/cmd_$n.err"
     echo "readme[$n] ok in $((SECONDS - start)) s"
   done < <(awk '/^```sh[[:space:]]*$/{inblock=1; next} /^```/{inblock=0} inblock' "$doc")
 done
