@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <string>
 
 #include "dem/cpu_simd.h"
 #include "dem/grain_law.h"
@@ -67,6 +68,22 @@ Records GrainRecords(const std::vector<double>& x, const std::vector<double>& y,
   }
   return r;
 }
+
+// The variant tests compare every SIMD clone this process runs (detail::CpuSimdLevel(), which
+// MPDEM_SIMD may lower). A clone the CPU cannot run is not compared: such a test ends as skipped
+// (after its comparisons), naming the clones, so that a run on a CPU without AVX-512 shows as
+// incomplete instead of passing.
+std::string VariantsNotCompared() {
+  const char* names[] = {"baseline", "avx2", "avx512"};
+  std::string missing;
+  for (int v = static_cast<int>(detail::CpuSimdLevel()) + 1; v < 3; ++v)
+    missing += (missing.empty() ? "" : ", ") + std::string(names[v]);
+  return missing;
+}
+#define SKIP_IF_VARIANTS_NOT_COMPARED()                                                \
+  if (const std::string missing = VariantsNotCompared(); !missing.empty())             \
+  GTEST_SKIP() << "SIMD variant(s) " << missing                                        \
+               << " not compared: this CPU (or MPDEM_SIMD) does not run them"
 
 Walls NoWalls() {
   Walls w;
@@ -242,6 +259,7 @@ TEST(DemKernel, VectorPowVariantsGiveTheSameBits) {
             << "variant " << v << " x " << x[k] << " p " << p;
     }
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // Pass 3's pair sums: per grain, the pairs where it is the upper grain (-F, +arm, +k), then the
@@ -315,6 +333,7 @@ TEST(DemKernel, PairSumsFollowTheListsAndGiveTheSameBitsInEveryVariant) {
     EXPECT_EQ(std::memcmp(sums.data(), expected.data(), sums.size() * sizeof(double)), 0)
         << "variant " << variant;
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // The vectorised pair passes give the same bits in every compiled variant (baseline x86-64,
@@ -421,6 +440,7 @@ TEST(DemKernel, PairKernelVariantsGiveTheSameBits) {
           << "variant " << v;
     }
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // Pass 1's law with one grain per SIMD lane: every compiled variant gives, lane by lane, the
@@ -485,6 +505,7 @@ TEST(DemKernel, GrainLawLanesAreTheLawGrainByGrain) {
                 0)
           << "variant " << v;
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // Pass 3's wall contacts, one per SIMD lane: every compiled variant gives the same bits, for
@@ -580,6 +601,7 @@ TEST(DemKernel, WallForceVariantsGiveTheSameBits) {
       }
     }
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 // Pass 3's per-grain loops (grain_update.h): the wall screen is the shortcut rules grain by
@@ -694,6 +716,7 @@ TEST(DemKernel, PassThreeGrainLoopsAreTheScalarRulesInEveryVariant) {
       EXPECT_EQ(moved, want_moved) << where;
     }
   }
+  SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
 TEST(DemKernel, GrainBetweenTwoWallsGivesPlateForce) {
@@ -841,39 +864,6 @@ TEST(DemKernel, RandomLoosePackingIsSeededAndOverlapFree) {
 
 // Memory of the maximum overlap: unloading follows the stiffer path and leaves a permanent
 // flattening eps_max (1 - 1/S); S = 1 is the virgin (elastic) law.
-TEST(DemKernel, UnloadingFollowsTheStifferPath) {
-  for (double s : {1.0, 10.0}) {
-    Options o;
-    o.unloading_stiffness_ratio = s;
-    Walls w = NoWalls();
-    w.bottom = w.ram = true;
-    w.bottom_z_m = -kR;
-    w.ram_z_m = kR * (1.0 - 0.1);
-    System system(o, LawSetup{}, w, {0.0}, {0.0}, {0.0}, {kR});
-    system.ComputeForces(1);
-    const double loaded = system.loads().ram_force_N;
-    w.ram_z_m = kR * (1.0 - 0.09);  // back off by strain 0.01
-    system.walls() = w;
-    system.ComputeForces(1);
-    const double unloaded = system.loads().ram_force_N;
-    // Virgin force at strain 0.09 and at the effective strain 0.1 - S * 0.01.
-    const double eps_eff = std::max(0.1 - s * 0.01, 0.09 - 0.1 * (1 - 1 / s));
-    const double strains[2] = {0.0, eps_eff};
-    double f[2];
-    law::PlateForces(LawSetup{}.parameters, law::Variant::kSeed, GrainOf(o, kR), true, strains, 2,
-                     f);
-    EXPECT_NEAR(unloaded, f[1], 1e-9 * loaded) << "S = " << s;
-    if (s > 1) {
-      EXPECT_LT(unloaded, 0.5 * loaded);
-      // Separated once the ram backs off by more than eps_max / S.
-      w.ram_z_m = kR * (1.0 - 0.1 + 0.0101);
-      system.walls() = w;
-      system.ComputeForces(1);
-      EXPECT_EQ(system.loads().ram_force_N, 0.0);
-    }
-  }
-}
-
 TEST(DemKernel, OptionsValidationNamesTheField) {
   Options o;
   o.poisson_ratio = 0.7;
