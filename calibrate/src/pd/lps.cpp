@@ -215,10 +215,12 @@ void LpsKernel::ThetaPassT(const double* y, int threads) {
     if constexpr (kStab) {
       // G_i F_i with F_i = N_i K_i^-1, the least-squares deformation gradient of the family.
       const double* ki = &shape_inverse_[6 * i];  // xx yy zz xy xz yz
-      // G_i = gamma alpha_i (p_i/mu)^2, p_i = max(0, -k (theta - theta^p)): the stiffness the
-      // mode needs grows with the pressure that drives it; nil and flat at p = 0, so the
-      // unconfined (Hertz) regime is untouched and the force has no kink.
-      const double pressure = std::max(0.0, -kv);
+      // G_i = gamma alpha_i (p_i/mu)^2, p_i = max(0, -k theta_i): the stiffness the mode needs
+      // grows with the pressure that drives it; nil and flat at p = 0, so the unconfined (Hertz)
+      // regime is untouched and the force has no kink. p_i is that of the total dilatation (for
+      // a porous grain an upper bound of the pressure), so G_i is a smooth function of theta_i
+      // alone and the force below stays the energy's gradient while pores crush.
+      const double pressure = std::max(0.0, -k * theta);
       const double gi = material_.stabilization * alpha_[i] * pressure * pressure / (mu * mu);
       stab_modulus_[i] = gi;
       double* hi = &stab_gradient_[9 * i];
@@ -235,9 +237,7 @@ void LpsKernel::ThetaPassT(const double* y, int threads) {
       // G_i depends on theta_i: W^s_i = G_i Z_i / 2 with Z_i = sum omega w |Y - F_i xi|^2 =
       // sum omega w |Y|^2 - tr(N K^-1 N^T) adds (dG_i/dtheta) Z_i / 2 to dW_i/dtheta, so that the
       // force stays the gradient of the energy.
-      // dG_i/dtheta = -2 gamma alpha_i p k / mu^2 (while the pores crush, dp/dtheta is smaller;
-      // taking k keeps this term continuous where a node starts or stops crushing, and G_i is
-      // small at crush pressures).
+      // dG_i/dtheta = -2 gamma alpha_i p k / mu^2.
       if (gi > 0.0) kv -= material_.stabilization * alpha_[i] * pressure * k / (mu * mu) * std::max(0.0, yy - fn);
     }
     double* abi = &ab_[kStride * i];

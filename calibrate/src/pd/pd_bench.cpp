@@ -16,9 +16,9 @@ namespace {
 
 int RunBench(const std::vector<std::string>& args, std::ostream& out) {
   CLI::App app{"PD force evaluation (dilatation and force passes) per node-step and per bond", "mpdem bench pd"};
-  std::string node_set = "cubic", influence = "inverse_length";
+  std::string node_set = "cubic", influence = "inverse_length", dilatation = "linear";
   int nodes_across = 20, steps = 10, threads = 1;
-  double yield_stress_Pa = 0.0, min_time_s = 0.5;
+  double yield_stress_Pa = 0.0, min_time_s = 0.5, stabilization = 0.0;
   bool json = false;
   app.add_option("--node-set", node_set, "cubic (LAMMPS lattice) or shells")->check(CLI::IsMember({"cubic", "shells"}));
   app.add_option("--nodes-across", nodes_across, "nodes across the diameter (20: radius 10 spacings)")->check(CLI::Range(4, 400));
@@ -26,6 +26,12 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
   app.add_option("--threads", threads, "OpenMP threads")->check(CLI::Range(1, 1024));
   app.add_option("--influence", influence, "one or inverse_length (LAMMPS)")->check(CLI::IsMember({"one", "inverse_length"}));
   app.add_option("--yield-stress", yield_stress_Pa, "Pa; > 0 times the plastic kernel (three passes)");
+  // Defaults: the model of LAMMPS peri/lps, the peer this figure is compared with; the stage's
+  // defaults are --dilatation finite --stabilization 0.5.
+  app.add_option("--dilatation", dilatation, "linear (LAMMPS peri/lps, default) or finite (the stage's default)")
+      ->check(CLI::IsMember({"linear", "finite"}));
+  app.add_option("--stabilization", stabilization, "gamma of the non-affine stabilisation (0: off, default)")
+      ->check(CLI::Range(0.0, 10.0));
   app.add_option("--min-time", min_time_s, "seconds of timing per measurement");
   app.add_flag("--json", json, "print JSON");
   if (const auto status = engine::ParseBenchArgs(app, args, out)) return *status;
@@ -43,6 +49,8 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
   mat.bulk_modulus_Pa = E / (3 * (1 - 2 * nu));
   mat.shear_modulus_Pa = E / (2 * (1 + nu));
   mat.yield_stress_Pa = yield_stress_Pa;
+  mat.dilatation = *DilatationFromString(dilatation);
+  mat.stabilization = stabilization;
   LpsKernel kernel(grain, mat);
   // A non-trivial deformation (dilation plus shear) so that no branch is trivially skipped.
   std::vector<double> y(grain.position_m), force(y.size());
@@ -72,6 +80,8 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
                          {"node_set", node_set},
                          {"influence", influence},
                          {"plastic", yield_stress_Pa > 0},
+                         {"dilatation", dilatation},
+                         {"stabilization", stabilization},
                          {"bytes_per_bond", kernel.bytes_per_bond()}};
   if (json)
     out << result.dump() << "\n";

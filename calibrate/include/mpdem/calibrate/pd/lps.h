@@ -50,8 +50,8 @@
 // deformation (so uniform dilation, simple shear and rigid motion are unchanged) and, F_i being
 // the minimiser, its force needs no derivative of F_i:
 //   L_i += sum_j omega w [(G_i + G_j) Y - (G_i F_i + G_j F_j) xi],
-// and G_i's dependence on theta_i (through the pressure p_i = -k (theta - theta^p), zero in
-// tension: the mode is driven by pressure) adds (dG_i/dtheta) Z_i/2 to dW_i/dtheta, with
+// and G_i's dependence on theta_i (through p_i = max(0, -k theta_i), zero in tension: the mode
+// is driven by pressure) adds (dG_i/dtheta) Z_i/2 to dW_i/dtheta, with
 // Z_i = sum_j omega w |Y|^2 - tr(N_i K_i^-1 N_i^T).
 // (the hourglass control of correspondence models, Littlewood, ASME IMECE2011-64236; Silling,
 // Comput. Methods Appl. Mech. Engrg. 322:42, 2017, applied here to the LPS solid). It is
