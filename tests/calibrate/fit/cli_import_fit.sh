@@ -41,10 +41,9 @@ set -e
 [ "$rc" -eq 2 ] || fail "bad free parameter: exit $rc, expected 2"
 grep -q "stages.fit.params" <<<"$err" && grep -q "unknown parameter 'q'" <<<"$err" || fail "message: $err"
 
-# A case that is not in the file fails the import task (exit 1: a task failed) with the file's
-# case list; its dependent fit is skipped.
-expect_exit 1 "$mpdem" run fit.json --cache cache --set 'curves.case=nonsense' --json
-contains err "case: 'nonsense' is not in"
-expect_eq failed "$(jq -r '.tasks[] | select(.stage == "curves") | .status' out)" "import task status"
-expect_eq skipped "$(jq -r '.tasks[] | select(.stage == "fit") | .status' out)" "fit task status"
+# A case that is not in the file is bad input, found when the manifest is read (exit 2, nothing
+# computed): the message names the JSON path, the file and its case list.
+expect_exit 2 "$mpdem" run fit.json --cache cache --set 'curves.case=nonsense' --json
+contains err "stages.curves.params.case (from --set curves.case): 'nonsense' is not in"
+contains err "plate_curves_example.csv (cases: uniaxial, triaxial, ratio:0, ratio:0.5)"
 echo "ok"
