@@ -386,6 +386,11 @@ LpsEnergies LpsKernel::Energies(std::span<const double> y_span, int threads,
     const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
     const double th3 = theta_[i] / 3.0;
     double dev = 0.0, rep = 0.0, stab = 0.0;  // sum w (e^d - e^dp)^2 ; sum V_j (d - r)^2 ; sum w |z|^2
+    // F_i = (G_i F_i) / G_i from pass 1, once per node.
+    const double gi = stabilized() ? stab_modulus_[i] : 0.0;
+    double fi[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    if (gi > 0.0)
+      for (int q = 0; q < 9; ++q) fi[q] = stab_gradient_[9 * i + q] / gi;
     for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
       const int j = g.neighbor[b];
       const double len = g.bond_length_m[b];
@@ -396,14 +401,11 @@ LpsEnergies LpsKernel::Energies(std::span<const double> y_span, int threads,
       }
       const double dmin = std::min(0.9 * len, cap);
       if (material_.repulsion && r < dmin) rep += g.volume_m3[j] * (dmin - r) * (dmin - r);
-      const double gi = stabilized() ? stab_modulus_[i] : 0.0;
       if (gi > 0.0 && (!fracture || !broken_[b])) {
-        // z = Y - F_i xi, F_i = (G_i F_i) / G_i from pass 1.
-        const double* hi = &stab_gradient_[9 * i];
-        double z2 = 0.0;
+        double z2 = 0.0;  // |z|^2, z = Y - F_i xi
         for (int a = 0; a < 3; ++a) {
           double za = y[3 * j + a] - y[3 * i + a];
-          for (int c = 0; c < 3; ++c) za -= hi[3 * a + c] / gi * (g.position_m[3 * j + c] - g.position_m[3 * i + c]);
+          for (int c = 0; c < 3; ++c) za -= fi[3 * a + c] * (g.position_m[3 * j + c] - g.position_m[3 * i + c]);
           z2 += za * za;
         }
         stab += g.BondWeight(b) * z2;

@@ -228,12 +228,10 @@ double UniformCompressionPressure(const Grain& g, const LpsMaterial& material, d
     return y;
   };
   const double target = std::cbrt(volume_ratio);
-  std::vector<double> y, force(3 * g.nodes);
   for (int s = 1; s <= steps; ++s) {
-    y = scaled(1.0 + (target - 1.0) * s / steps);
+    const std::vector<double> y = scaled(1.0 + (target - 1.0) * s / steps);
     kernel.BuildShortRangePairs(y, 2.0 * g.spacing_m);
-    kernel.ComputeForce(y, force, threads);
-    kernel.CommitPlastic(y, threads);
+    kernel.CommitPlastic(y, threads);  // runs pass 1 at y itself (through Energies)
   }
   const double h = 1e-4 * std::abs(1.0 - target) + 1e-7;
   auto energy = [&](double lambda) {
@@ -563,10 +561,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
   // between the steps).
   if (o.unload && alive) {
     auto force_of = [&](int step, int a) { return out.plate_force_N[step * kPlates + a]; };
-    double peak = 0.0;
-    for (int k = 0; k < loading_steps; ++k)
-      for (int a = 0; a < kPlates; ++a) peak = std::max(peak, force_of(k, a));
-    const double zero = std::max(force_floor, 1e-6 * peak);
+    const double zero = std::max(force_floor, 1e-6 * peak_force);  // peak_force: of the loading
     std::array<bool, kPlates> released{};
     for (int a = 0; a < kPlates; ++a) released[a] = !plates.present[a] || force_prev[a] <= zero;
     bool walls_move = false;
