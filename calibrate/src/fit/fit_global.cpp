@@ -4,6 +4,7 @@
 // best point seen includes the start, so the search never returns a worse start.
 #include <nlopt.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -22,6 +23,7 @@ struct Objective {
   ParameterVector best;
   double best_cost = std::numeric_limits<double>::infinity();
   int evaluations = 0;
+  std::vector<std::pair<ParameterVector, double>> evaluated;
 
   ParameterVector ToParameters(const std::vector<double>& z) const {
     ParameterVector x = base;
@@ -36,6 +38,7 @@ double Evaluate(unsigned n, const double* z, double* /*grad*/, void* data) {
   const ParameterVector x = obj->ToParameters(std::vector<double>(z, z + n));
   const double cost = Cost(*obj->problem, x);
   ++obj->evaluations;
+  if (std::isfinite(cost)) obj->evaluated.emplace_back(x, cost);
   if (cost < obj->best_cost) obj->best_cost = cost, obj->best = x;
   // NLopt cannot handle inf; a large finite value keeps DIRECT's box ranking working.
   return std::isfinite(cost) ? cost : std::numeric_limits<double>::max() / 16;
@@ -43,21 +46,22 @@ double Evaluate(unsigned n, const double* z, double* /*grad*/, void* data) {
 
 }  // namespace
 
+Problem ReducedProblem(const Problem& full, std::size_t max_observations) {
+  if (full.observations.size() <= max_observations) return full;
+  Problem reduced;
+  reduced.options = full.options;
+  reduced.cases = full.cases;
+  for (std::size_t i = 0; i < max_observations; ++i)
+    reduced.observations.push_back(full.observations[i * full.observations.size() / max_observations]);
+  return reduced;
+}
+
 GlobalResult GlobalSearchStart(const Problem& full, const ParameterVector& start) {
   const FitOptions& o = full.options;
   // The global search only has to find the basin: it evaluates the cost on at most
-  // kMaxObservations observations spread evenly over the data (LM then uses all of them).
-  constexpr std::size_t kMaxObservations = 1000;
-  Problem reduced;
-  const Problem* used = &full;
-  if (full.observations.size() > kMaxObservations) {
-    reduced.options = full.options;
-    reduced.cases = full.cases;
-    for (std::size_t i = 0; i < kMaxObservations; ++i)
-      reduced.observations.push_back(full.observations[i * full.observations.size() / kMaxObservations]);
-    used = &reduced;
-  }
-  const Problem& problem = *used;
+  // kSearchObservations observations spread evenly over the data (LM then uses all of them).
+  const Problem reduced = ReducedProblem(full, kSearchObservations);
+  const Problem& problem = reduced;
   Objective obj{&problem, {}, start, start};
   obj.best_cost = Cost(problem, start);
   for (int i = 0; i < kNumParameters; ++i)
@@ -93,7 +97,61 @@ GlobalResult GlobalSearchStart(const Problem& full, const ParameterVector& start
   result.best = obj.best;
   result.cost = Cost(full, obj.best);
   result.evaluations = obj.evaluations;
+  result.evaluated = std::move(obj.evaluated);
+  // Halton points (bases 2, 3, 5, 7, 11; Halton, Numer. Math. 2:84, 1960) in the search space.
+  constexpr int kSamples = 1024;
+  constexpr int kBases[kNumParameters] = {2, 3, 5, 7, 11};
+  for (int s = 1; s <= kSamples; ++s) {
+    std::vector<double> zs(n);
+    for (unsigned k = 0; k < n; ++k) {
+      double f = 1.0, r = 0.0;
+      for (int i = s; i > 0; i /= kBases[k]) {
+        f /= kBases[k];
+        r += f * (i % kBases[k]);
+      }
+      zs[k] = lo[k] + r * (hi[k] - lo[k]);
+    }
+    const ParameterVector x = obj.ToParameters(zs);
+    const double cost = Cost(problem, x);
+    if (std::isfinite(cost)) result.sampled.emplace_back(x, cost);
+  }
   return result;
+}
+
+double SearchDistance(const FitOptions& o, const ParameterVector& a, const ParameterVector& b) {
+  double d2 = 0.0;
+  for (int i = 0; i < kNumParameters; ++i) {
+    if (!o.free[i]) continue;
+    const bool log_scaled = LogScaled(o, i);
+    const double range = log_scaled ? std::log(o.upper[i] / o.lower[i]) : o.upper[i] - o.lower[i];
+    const double delta = log_scaled ? std::log(a[i] / b[i]) : a[i] - b[i];
+    if (range > 0.0) d2 += (delta / range) * (delta / range);
+  }
+  return std::sqrt(d2);
+}
+
+std::vector<ParameterVector> DistinctStarts(const GlobalResult& global, const ParameterVector& first,
+                                            const FitOptions& options, int count, double separation) {
+  std::vector<ParameterVector> starts = {first};
+  std::vector<std::pair<ParameterVector, double>> pools[2] = {global.evaluated, global.sampled};
+  std::size_t next[2] = {0, 0};
+  // Stable: equal costs keep the evaluation order, so the choice is deterministic.
+  for (auto& pool : pools)
+    std::stable_sort(pool.begin(), pool.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
+  for (int turn = 0; static_cast<int>(starts.size()) < count; turn = 1 - turn) {
+    if (next[0] >= pools[0].size() && next[1] >= pools[1].size()) break;
+    auto& pool = pools[turn];
+    while (next[turn] < pool.size()) {
+      const ParameterVector& x = pool[next[turn]++].first;
+      bool distinct = true;
+      for (const ParameterVector& s : starts) distinct = distinct && SearchDistance(options, x, s) >= separation;
+      if (distinct) {
+        starts.push_back(x);
+        break;
+      }
+    }
+  }
+  return starts;
 }
 
 }  // namespace mpdem::calibrate::fit::detail

@@ -180,6 +180,10 @@ const engine::ParamTable<FitOptions>& FitOptions::Params() {
       .AddEnum("global", &O::global, {GlobalSearch::kDirectL, GlobalSearch::kCrs2, GlobalSearch::kNone}, &ToString,
                {.doc = "bounded global search before Levenberg-Marquardt"})
       .Add("global_evals", &O::global_evals, {.minimum = 1, .doc = "cost evaluations of the global search"})
+      .Add("starts", &O::starts,
+           {.minimum = 1, .maximum = 1000,
+            .doc = "Levenberg-Marquardt starts: the closed-form start and the best distinct points of the global "
+                   "search; the distinct minima are reported (1: the global search's best only)"})
       .Add("hertz", &O::hertz, {.doc = "include the Hertz pair term H (4/3) E/(1-nu^2) R^2 eps^1.5"})
       .AddEnum("weighting", &O::weighting, {Weighting::kRelative, Weighting::kAbsolute}, &ToString,
                {.doc = "relative: residual (F_model - F_data)/max(|F_data|, floor); absolute: in newtons"})
@@ -223,6 +227,7 @@ std::optional<std::string> FitOptions::Validate() const {
   if (!(loss_scale_N > 0.0) || !std::isfinite(loss_scale_N))
     return "loss_scale_N: " + Fmt(loss_scale_N) + " must be > 0";
   if (global_evals < 1) return "global_evals: " + std::to_string(global_evals) + " must be >= 1";
+  if (starts < 1 || starts > 1000) return "starts: " + std::to_string(starts) + " must be in [1, 1000]";
   if (!(relative_floor > 0.0) || relative_floor > 1.0)
     return "relative_floor: " + Fmt(relative_floor) + " must be in (0, 1]";
   if (max_iterations < 1) return "max_iterations: " + std::to_string(max_iterations) + " must be >= 1";

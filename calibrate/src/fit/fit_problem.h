@@ -90,12 +90,35 @@ double Cost(const Problem& problem, const ParameterVector& x);
 // Closed-form start from log-log slopes (fit_start.cpp). Only free parameters change.
 ParameterVector ClosedFormStart(const Problem& problem, std::string& note);
 
+// Searches (global search, multi-start) find basins on at most this many observations, spread
+// evenly over the data; the minima are then refined on all of them.
+inline constexpr std::size_t kSearchObservations = 1000;
+// The multi-start's basin finding: Levenberg-Marquardt runs from every start on this many.
+inline constexpr std::size_t kMultiStartObservations = 250;
+Problem ReducedProblem(const Problem& full, std::size_t max_observations);
+
 struct GlobalResult {
   ParameterVector best{};
   double cost = 0.0;
   int evaluations = 0;
+  // Every point the search evaluated, with its cost (on the search's possibly reduced set of
+  // observations), for the choice of the multi-start's starts.
+  std::vector<std::pair<ParameterVector, double>> evaluated;
+  // A space-filling (Halton) sample of the bounded search space with its costs: starts in
+  // basins that the global search, which concentrates where it found low costs, never visits.
+  std::vector<std::pair<ParameterVector, double>> sampled;
 };
 GlobalResult GlobalSearchStart(const Problem& problem, const ParameterVector& start);
+
+// Distance of two parameter vectors in the search space of the free parameters (log scale
+// for the amplitudes, each coordinate divided by its bound range), 0 to sqrt(free).
+double SearchDistance(const FitOptions& options, const ParameterVector& a, const ParameterVector& b);
+
+// Up to `count` starts for Levenberg-Marquardt: `first` (the closed-form start), then, taking
+// turns between the global search's points and the space-filling sample, the lowest-cost
+// points that lie at least `separation` (search distance) from every start already chosen.
+std::vector<ParameterVector> DistinctStarts(const GlobalResult& global, const ParameterVector& first,
+                                            const FitOptions& options, int count, double separation);
 
 struct LocalResult {
   ParameterVector value{};
@@ -109,7 +132,9 @@ struct LocalResult {
   bool covariance_ok = false;
 };
 // Levenberg-Marquardt from `start` with the problem's loss, or with `loss` when given.
+// `coarse`: stop at relative cost change 1e-10 and 100 iterations (a multi-start's basin
+// finding; the minima are then refined) instead of the tight tolerances.
 LocalResult SolveLocal(const Problem& problem, const ParameterVector& start,
-                       std::optional<Loss> loss = std::nullopt);
+                       std::optional<Loss> loss = std::nullopt, bool coarse = false);
 
 }  // namespace mpdem::calibrate::fit::detail

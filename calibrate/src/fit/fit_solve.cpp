@@ -2,6 +2,7 @@
 // The only file of the project that includes ceres/ceres.h (it defines glog's CHECK macros).
 #include <ceres/ceres.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "fit_problem.h"
@@ -41,7 +42,8 @@ ceres::LossFunction* MakeLoss(Loss loss, double a) {
 
 }  // namespace
 
-LocalResult SolveLocal(const Problem& problem, const ParameterVector& start, std::optional<Loss> loss) {
+LocalResult SolveLocal(const Problem& problem, const ParameterVector& start, std::optional<Loss> loss,
+                       bool coarse) {
   const FitOptions& o = problem.options;
   const Loss used_loss = loss.value_or(o.loss);
   LocalResult result;
@@ -74,10 +76,10 @@ LocalResult SolveLocal(const Problem& problem, const ParameterVector& start, std
   options.minimizer_type = ceres::TRUST_REGION;
   options.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
   options.linear_solver_type = ceres::DENSE_QR;
-  options.max_num_iterations = o.max_iterations;
-  options.function_tolerance = 1e-15;
+  options.max_num_iterations = coarse ? std::min(o.max_iterations, 100) : o.max_iterations;
+  options.function_tolerance = coarse ? 1e-10 : 1e-15;
   options.gradient_tolerance = 1e-16;
-  options.parameter_tolerance = 1e-13;
+  options.parameter_tolerance = coarse ? 1e-10 : 1e-13;
   options.num_threads = 1;  // Ceres sums block costs in thread order: one thread is deterministic
   options.logging_type = ceres::SILENT;
   options.minimizer_progress_to_stdout = false;

@@ -105,10 +105,12 @@ class ImportPlateCurves final : public engine::StageKind {
 class MultipointFit final : public engine::StageKind {
  public:
   std::string name() const override { return "calibrate.multipoint_fit"; }
-  int version() const override { return 1; }
+  // 2: Levenberg-Marquardt from several starts (the lowest of the distinct minima).
+  int version() const override { return 2; }
   std::string doc() const override {
     return "Fits the multipoint law (docs/design.md) to plate curves: closed-form start from log-log "
-           "slopes, NLopt bounded global search, Ceres Levenberg-Marquardt with autodiff, covariance scaled by "
+           "slopes, NLopt bounded global search and a Halton sample, Ceres Levenberg-Marquardt with autodiff from "
+           "several distinct starts (distinct minima reported), covariance scaled by "
            "sigma^2 = 2 cost/(n-p). Symmetric plates (equal distance histories) are averaged into one "
            "observation. Reports estimates, standard errors, 95% intervals, correlations, identifiability.";
   }

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <iomanip>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 #include "fit_problem.h"
@@ -24,6 +25,21 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // come out at ~1e-12 and below). Between this and 1e-5 the fit is identifiable but poorly.
 constexpr double kRankTolerance = 1e-8;
 constexpr double kPoorConditioning = 1e5;
+// Multi-start: starts at least this far apart (search distance, bounds range = 1) and minima
+// closer than kSameMinimum counted as one (LM stops at parameter tolerance 1e-13).
+constexpr double kStartSeparation = 0.15;
+constexpr double kSameMinimum = 1e-4;
+constexpr double kSameCoarseMinimum = 1e-3;
+constexpr double kRefineFactor = 2.0;
+
+// chi-square 0.95 quantile with k degrees of freedom, Wilson-Hilferty (Biometrika 17:22, 1931):
+// k (1 - 2/(9k) + z sqrt(2/(9k)))^3, z = 1.6449: 3.75 against 3.84 at k = 1, 11.04 against
+// 11.07 at k = 5.
+double ChiSquareQuantile95(int k) {
+  const double a = 2.0 / (9.0 * k);
+  const double c = 1.0 - a + 1.6448536269514722 * std::sqrt(a);
+  return k * c * c * c;
+}
 
 std::string Fmt(double v, int precision = 4) {
   std::ostringstream o;
@@ -110,16 +126,81 @@ FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOpti
   result.global_best = global.best;
   result.global_cost = global.cost;
   result.global_evaluations = global.evaluations;
-  // A robust loss makes the cost non-convex far from the solution; like IRLS, start it from
-  // the plain least-squares estimate (the starts above are least-squares too).
-  detail::ParameterVector local_start = global.best;
-  if (options.loss != Loss::kNone) {
-    const detail::LocalResult plain = detail::SolveLocal(problem, global.best, Loss::kNone);
-    if (plain.usable) local_start = plain.value;
+  // 3. Levenberg-Marquardt from several starts: one basin found by a coarse global search is
+  // not necessarily the global minimum's (noise-free curves of known parameters converged to
+  // local minima with R2 0.99999 from a single start). The distinct minima are kept.
+  const std::vector<detail::ParameterVector> starts =
+      options.starts == 1 ? std::vector<detail::ParameterVector>{global.best}
+                          : detail::DistinctStarts(global, result.closed_form_start, options, options.starts,
+                                                   kStartSeparation);
+  // Each start converges on the search's reduced observations (as the global search); the
+  // distinct minima are then refined on all of them. Same results, a fraction of the cost
+  // when the curves have many steps.
+  const detail::Problem reduced = detail::ReducedProblem(problem, detail::kMultiStartObservations);
+  const bool refine = reduced.observations.size() < problem.observations.size();
+  // Each local start with the number of starts it stands for. Coarse minima costlier than
+  // kRefineFactor x the best are not refined (in a flat valley Levenberg-Marquardt then runs
+  // to max_iterations on all observations for nothing): they enter the list of minima with
+  // the full cost at their coarse position.
+  std::vector<std::pair<detail::ParameterVector, int>> local_starts;
+  std::vector<LocalMinimum> coarse_only;
+  if (refine && starts.size() > 1) {
+    std::vector<LocalMinimum> coarse;
+    for (const detail::ParameterVector& start : starts) {
+      const detail::LocalResult r = detail::SolveLocal(reduced, start, Loss::kNone, /*coarse=*/true);
+      if (!r.usable || !std::isfinite(r.cost)) continue;
+      bool known = false;
+      for (LocalMinimum& m : coarse)
+        if (detail::SearchDistance(options, m.value, r.value) < kSameCoarseMinimum) ++m.starts, known = true;
+      if (!known) coarse.push_back({r.value, r.cost, 1});
+    }
+    double lowest = std::numeric_limits<double>::infinity();
+    for (const LocalMinimum& m : coarse) lowest = std::min(lowest, m.cost);
+    for (const LocalMinimum& m : coarse) {
+      if (m.cost <= kRefineFactor * lowest)
+        local_starts.emplace_back(m.value, m.starts);
+      else
+        coarse_only.push_back({m.value, detail::Cost(problem, m.value), m.starts});
+    }
   }
-  const detail::LocalResult local = detail::SolveLocal(problem, local_start);
-  if (!local.usable)
-    throw TaskError("calibrate.multipoint_fit: Levenberg-Marquardt failed (" + local.termination + "): " + local.message);
+  if (local_starts.empty())
+    for (const detail::ParameterVector& start : starts) local_starts.emplace_back(start, 1);
+  std::optional<detail::LocalResult> best;
+  std::string last_failure;
+  for (const auto& [start, count] : local_starts) {
+    // A robust loss makes the cost non-convex far from the solution; like IRLS, start it from
+    // the plain least-squares estimate (the starts above are least-squares too).
+    detail::ParameterVector local_start = start;
+    if (options.loss != Loss::kNone) {
+      const detail::LocalResult plain = detail::SolveLocal(problem, start, Loss::kNone);
+      if (plain.usable) local_start = plain.value;
+    }
+    detail::LocalResult local = detail::SolveLocal(problem, local_start);
+    if (!local.usable || !std::isfinite(local.cost)) {
+      last_failure = local.termination + "): " + local.message;
+      continue;
+    }
+    result.starts_run += count;
+    bool known = false;
+    for (LocalMinimum& m : result.minima)
+      if (detail::SearchDistance(options, m.value, local.value) < kSameMinimum) {
+        m.starts += count;
+        if (local.cost < m.cost) m.value = local.value, m.cost = local.cost;
+        known = true;
+        break;
+      }
+    if (!known) result.minima.push_back({local.value, local.cost, count});
+    if (!best || local.cost < best->cost) best = std::move(local);
+  }
+  if (!best)
+    throw TaskError("calibrate.multipoint_fit: Levenberg-Marquardt failed from every start (" + last_failure);
+  for (const LocalMinimum& m : coarse_only) {
+    result.starts_run += m.starts;
+    result.minima.push_back(m);
+  }
+  std::stable_sort(result.minima.begin(), result.minima.end(),
+                   [](const LocalMinimum& a, const LocalMinimum& b) { return a.cost < b.cost; });
+  const detail::LocalResult& local = *best;
   result.value = local.value;
   result.cost = local.cost;
   result.termination = local.termination;
@@ -129,6 +210,31 @@ FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOpti
     result.warnings.push_back("Levenberg-Marquardt stopped at max_iterations = " + std::to_string(options.max_iterations) +
                               " before converging: " + local.message);
   result.sigma2 = n > num_free ? 2.0 * local.cost / (n - num_free) : kNaN;
+  if (result.minima.size() > 1) {
+    const LocalMinimum& first = result.minima[0];
+    const LocalMinimum& second = result.minima[1];
+    std::ostringstream m;
+    m << result.minima.size() << " distinct minima from " << result.starts_run << " starts (costs " << Fmt(first.cost, 3)
+      << ", " << Fmt(second.cost, 3) << (result.minima.size() > 2 ? ", ..." : "") << ")";
+    // Reached from one start only: a basin that the other starts missed, so a lower one may
+    // exist that every start missed.
+    if (first.starts == 1)
+      result.warnings.push_back(m.str() + "; the lowest was reached from 1 start only: the fit may not have found the "
+                                "global minimum (raise `starts` or `global_evals`)");
+    // A distinct minimum whose cost is within the noise (inside the 95% likelihood-ratio
+    // region, 2 (C_k - C_0) / sigma^2 <= chi2_0.95(free)) is as good an explanation of the data.
+    if (std::isfinite(result.sigma2) && result.sigma2 > 0.0) {
+      const double threshold = 0.5 * result.sigma2 * ChiSquareQuantile95(num_free);
+      for (std::size_t k = 1; k < result.minima.size(); ++k)
+        if (result.minima[k].cost - first.cost <= threshold) {
+          result.identifiable = false;
+          result.warnings.push_back("not identifiable: " + m.str() + "; minimum " + std::to_string(k + 1) +
+                                    " (cost " + Fmt(result.minima[k].cost, 3) +
+                                    ") fits the data as well as the best within the noise");
+          break;
+        }
+    }
+  }
 
   for (int k = 0; k < num_free; ++k) {
     const int i = result.free_index[k];
@@ -314,6 +420,12 @@ Json FitResult::SummaryJson() const {
   start["global"]["cost"] = NumberOrNull(global_cost);
   start["global"]["algorithm"] = ToString(options.global);
   start["global"]["evaluations"] = global_evaluations;
+  Json minima_json = Json::array();
+  for (const LocalMinimum& m : minima) {
+    Json values = Json::object();
+    for (int i = 0; i < kNumParameters; ++i) values[kParameterNames[i]] = m.value[i];
+    minima_json.push_back({{"cost", NumberOrNull(m.cost)}, {"starts", m.starts}, {"parameters", values}});
+  }
   // Contact strains of the steps the fit used (weighted cases): the law's validated range,
   // read by the DEM to flag extrapolation.
   double strain_min = kNaN, strain_max = kNaN;
@@ -350,7 +462,9 @@ Json FitResult::SummaryJson() const {
           {"termination", termination},
           {"termination_message", termination_message},
           {"iterations", iterations},
-          {"start", start}};
+          {"start", start},
+          {"starts", starts_run},
+          {"minima", minima_json}};
 }
 
 void FitResult::Write(engine::ArtifactWriter& out) const {
@@ -370,6 +484,18 @@ void FitResult::Write(engine::ArtifactWriter& out) const {
   out.WriteInts("parameters/free", is_free, {np});
   out.WriteDoubles("parameters/lower", lower, {np});
   out.WriteDoubles("parameters/upper", upper, {np});
+  if (!minima.empty()) {
+    std::vector<double> minimum_value, minimum_cost;
+    std::vector<std::int64_t> minimum_starts;
+    for (const LocalMinimum& m : minima) {
+      minimum_value.insert(minimum_value.end(), m.value.begin(), m.value.end());
+      minimum_cost.push_back(m.cost);
+      minimum_starts.push_back(m.starts);
+    }
+    out.WriteDoubles("minima/value", minimum_value, {minima.size(), np});
+    out.WriteDoubles("minima/cost", minimum_cost, {minima.size()});
+    out.WriteInts("minima/starts", minimum_starts, {minima.size()});
+  }
   if (nf > 0) {
     out.WriteStrings("free_parameters", free_names);
     if (!covariance.empty()) {

@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 
 #include "mpdem/calibrate/fit/multipoint_fit.h"
 #include "mpdem/calibrate/fit/synthetic.h"
 #include "mpdem/engine/error.h"
+#include "mpdem/engine/random.h"
 
 namespace mpdem::calibrate::fit {
 namespace {
@@ -275,6 +277,57 @@ TEST(MultipointFit, BadInputsAreUserErrors) {
   options.strain_min = 0.5;
   options.strain_max = 0.9;
   EXPECT_THROW(FitMultipointLaw(Curves({"uniaxial"}, spec), options), UserError);
+}
+
+// The fit finds the global minimum of noise-free curves made from known seed-law parameters,
+// or says that it may not have: 50 parameter sets drawn inside the fit's bounds (A log-uniform
+// in [0.01, 1], p in [0.1, 2], m in [0.2, 2.5], beta in [0, 0.2], H in [0.5, 2]: laws whose
+// plate forces at strain 0.3 lie between about 1 N and 10 kN for the MCC grain), all five
+// parameters free, Hertz on, three cases (uniaxial, triaxial, ratio:0) and five. Every
+// parameter must come back within 1% in at least 98% of the sets; a set that does not must
+// carry a warning.
+void ExpectGlobalRecovery(const std::vector<std::string>& cases) {
+  constexpr int kSets = 50;
+  Random random(20261220, cases.size());
+  int recovered = 0, warned_misses = 0, false_alarms = 0;
+  for (int k = 0; k < kSets; ++k) {
+    SyntheticSpec spec;
+    spec.law.A = std::exp(random.Uniform(std::log(0.01), std::log(1.0)));
+    spec.law.p = random.Uniform(0.1, 2.0);
+    spec.law.m = random.Uniform(0.2, 2.5);
+    spec.law.beta = random.Uniform(0.0, 0.2);
+    spec.law.hertz_scale = random.Uniform(0.5, 2.0);
+    FitOptions options;
+    options.free.fill(true);
+    const FitResult r = FitMultipointLaw(Curves(cases, spec), options);
+    const auto truth = Truth(spec);
+    bool ok = true;
+    for (int i = 0; i < kNumParameters; ++i) ok = ok && std::abs(r.value[i] - truth[i]) <= 0.01 * std::abs(truth[i]) + 1e-9;
+    bool warned = false;
+    for (const auto& w : r.warnings) warned = warned || w.find("global minimum") != std::string::npos;
+    if (ok) {
+      ++recovered;
+      false_alarms += warned;
+      continue;
+    }
+    warned_misses += warned;
+    std::printf("[ miss %zu cases ] set %d truth (%.4g %.4g %.4g %.4g %.4g) fit (%.4g %.4g %.4g %.4g %.4g) cost %.3g%s\n",
+                cases.size(), k, truth[0], truth[1], truth[2], truth[3], truth[4], r.value[0], r.value[1], r.value[2],
+                r.value[3], r.value[4], r.cost, warned ? " (warned)" : " (NO WARNING)");
+    for (const LocalMinimum& m : r.minima) std::printf("    minimum cost %.3g from %d starts\n", m.cost, m.starts);
+  }
+  std::printf("[ recovery %zu cases ] %d / %d, %d of the recovered warned that they may not be global\n", cases.size(),
+              recovered, kSets, false_alarms);
+  EXPECT_GE(recovered, 49) << cases.size() << " cases";
+  EXPECT_EQ(warned_misses, kSets - recovered) << "every miss must say that it may not be the global minimum";
+}
+
+TEST(MultipointFit, FindsTheGlobalMinimumOrSaysItMayNotHaveThreeCases) {
+  ExpectGlobalRecovery({"uniaxial", "triaxial", "ratio:0"});
+}
+
+TEST(MultipointFit, FindsTheGlobalMinimumOrSaysItMayNotHaveFiveCases) {
+  ExpectGlobalRecovery({"uniaxial", "triaxial", "ratio:0", "ratio:0.25", "ratio:0.5"});
 }
 
 }  // namespace

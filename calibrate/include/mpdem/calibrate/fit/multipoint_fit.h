@@ -73,6 +73,9 @@ struct FitOptions {
   double loss_scale_N = 1.0;
   GlobalSearch global = GlobalSearch::kDirectL;
   int global_evals = 400;
+  // Levenberg-Marquardt runs from this many starts: the closed-form start and the best
+  // mutually distinct points of the global search (docs/design.md §5.3). 1: the global best only.
+  int starts = 16;
   bool hertz = true;
   Weighting weighting = Weighting::kRelative;
   PlateGroups plate_groups = PlateGroups::kAverage;
@@ -108,6 +111,13 @@ struct CaseResult {
   double r2 = 0.0;
 };
 
+// A local minimum reached by Levenberg-Marquardt from one or more starts.
+struct LocalMinimum {
+  std::array<double, kNumParameters> value{};
+  double cost = 0.0;
+  int starts = 0;  // starts that converged to it
+};
+
 struct FitResult {
   FitOptions options;
   std::array<double, kNumParameters> value{};
@@ -135,6 +145,9 @@ struct FitResult {
   std::array<double, kNumParameters> global_best{};
   double global_cost = 0.0;
   int global_evaluations = 0;
+  // Distinct local minima of the multi-start, lowest cost first (minima[0] is the result).
+  std::vector<LocalMinimum> minima;
+  int starts_run = 0;
   std::vector<CaseResult> cases;
 
   // The summary JSON (what `mpdem show --json` prints under "summary"; docs/design.md §5.6).
