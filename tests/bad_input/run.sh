@@ -102,6 +102,10 @@ printf '{"stages": {"a": {"kind": "util.crash", "params": {"mode": "%s"}}}}' "$K
 refuse "is not one of: abort, segfault" run k5.json
 printf '{"stages": {"a": {"kind": "util.sleep", "inputs": {"x": "%s"}}}}' "$K" > k6.json
 refuse "unknown input stage 'kkkk" run k6.json
+# Stage parameters given on the command line against a committed pipeline.
+refuse "stages.predict.params.strain_window (from --set predict.strain_window): need min < max" \
+  run "$HERE/../../pipelines/elastic_fit.json" --set 'predict.strain_window=[0.3,0.1]'
+refuse "stages.fit.params.starts" run "$HERE/../../pipelines/elastic_fit.json" --set fit.starts=0
 # Options.
 for t in inf 1e300 nan -1; do refuse "--task-timeout" run good.json --task-timeout "$t"; done
 refuse "--cache: an empty path is not a cache directory" run good.json --cache ''

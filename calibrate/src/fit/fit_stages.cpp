@@ -145,6 +145,110 @@ class MultipointFit final : public engine::StageKind {
   }
 };
 
+// The fitted law against plate curves, e.g. cases that the fit left out (case_weights 0, or
+// not among its inputs): the law's prediction error per case.
+class PredictCurves final : public engine::StageKind {
+ public:
+  std::string name() const override { return "calibrate.predict_curves"; }
+  int version() const override { return 1; }
+  std::string doc() const override {
+    return "Evaluates a fitted multipoint law (input `law`) on plate curves (input `curves`) with the fit's variant, "
+           "Hertz switch and plate groups: per-case R2 and RMS error, and which cases the fit used (fitted) or "
+           "not (held out).";
+  }
+  std::vector<ParamSpec> params() const override { return PredictParams().Specs(); }
+  std::vector<InputSpec> inputs() const override {
+    InputSpec law;
+    law.role = "law";
+    law.required = true;
+    law.kinds = {"calibrate.multipoint_fit"};
+    law.doc = "the fitted law (summary: law, hertz, plate_groups, parameters)";
+    InputSpec curves;
+    curves.role = "curves";
+    curves.required = true;
+    curves.many = true;
+    curves.kinds = {"pd.plate_confinement", "import.plate_curves"};
+    curves.doc = "plate curves of the cases to predict";
+    return {law, curves};
+  }
+  std::optional<std::string> Check(const Json& params) const override {
+    try {
+      const PredictOptions o = PredictParams().Read(params);
+      if (!(o.strain_min < o.strain_max))
+        return "strain_window: need min < max, got [" + std::to_string(o.strain_min) + ", " +
+               std::to_string(o.strain_max) + "]";
+    } catch (const UserError& e) {
+      return std::string(e.what());
+    }
+    return std::nullopt;
+  }
+  Json Run(engine::StageContext& ctx) const override {
+    const PredictOptions p = PredictParams().Read(ctx.params);
+    const engine::InputArtifact* law_input = ctx.Input("law");
+    const Json& fit = law_input->summary;
+    const std::string where = "input `law` (" + law_input->label + ")";
+    fit::FitOptions options;
+    std::array<double, fit::kNumParameters> value{};
+    try {
+      options.variant = *law::VariantFromString(fit.at("law").get<std::string>());
+      options.hertz = fit.at("hertz").get<bool>();
+      options.plate_groups = *fit::PlateGroupsFromString(fit.at("plate_groups").get<std::string>());
+      for (int i = 0; i < fit::kNumParameters; ++i)
+        value[i] = fit.at("parameters").at(fit::kParameterNames[i]).at("value").get<double>();
+    } catch (const std::exception& e) {
+      throw UserError(where + ": not a calibrate.multipoint_fit summary with law, hertz, plate_groups and "
+                      "parameters.NAME.value (" + std::string(e.what()) + ")");
+    }
+    options.strain_min = p.strain_min;
+    options.strain_max = p.strain_max;
+    std::vector<PlateCurves> curves;
+    for (const engine::InputArtifact& input : ctx.inputs.at("curves")) curves.push_back(PlateCurves::Read(input.Open()));
+    const fit::PredictionResult result = fit::PredictCurves(curves, options, value);
+    result.Write(ctx.artifact);
+    Json summary = result.SummaryJson();
+    // Which cases the fit saw with positive weight: the others are held out.
+    Json held_out = Json::array(), fitted = Json::array();
+    for (const fit::CaseResult& c : result.cases) {
+      const Json* fc = fit.contains("cases") && fit["cases"].contains(c.name) ? &fit["cases"][c.name] : nullptr;
+      const bool used = fc && fc->value("weight", 0.0) > 0.0 && fc->value("points", 0) > 0;
+      (used ? fitted : held_out).push_back(c.name);
+      summary["cases"][c.name]["held_out"] = !used;
+    }
+    summary["fitted"] = fitted;
+    summary["held_out"] = held_out;
+    summary["law"] = fit.at("law");
+    for (const fit::CaseResult& c : result.cases) {
+      std::ostringstream m;
+      m << c.name << (summary["cases"][c.name]["held_out"].get<bool>() ? " (held out)" : " (fitted)") << ": R^2 "
+        << c.r2 << ", rms " << c.rms_N << " N over " << c.points << " points";
+      ctx.log.Info(m.str());
+    }
+    for (const std::string& w : result.warnings) ctx.log.Warn(w);
+    return summary;
+  }
+
+ private:
+  struct PredictOptions {
+    double strain_min = 0.0;
+    double strain_max = 1.0;
+  };
+  static const engine::ParamTable<PredictOptions>& PredictParams() {
+    using O = PredictOptions;
+    static const auto* table = &(*new engine::ParamTable<O>)
+        .AddCustom(
+            {.name = "strain_window", .type = engine::ParamType::kArray, .unit = "1",
+             .doc = "[min, max] loading strain of the steps compared (default: the whole curve)"},
+            [](const O& o) { return Json::array({o.strain_min, o.strain_max}); },
+            [](const Json& v, O& o) {
+              if (!v.is_array() || v.size() != 2 || !v[0].is_number() || !v[1].is_number())
+                throw UserError("strain_window: expected [min, max], got " + v.dump());
+              o.strain_min = v[0].get<double>();
+              o.strain_max = v[1].get<double>();
+            });
+    return *table;
+  }
+};
+
 // `mpdem bench fit [--residuals N] [--global direct_l|crs2|none] [--json]`: the whole fit
 // (start, global search, LM, covariance) of A, p, m, beta to synthetic curves of four cases
 // with 1% noise.
@@ -201,6 +305,7 @@ int BenchFit(const std::vector<std::string>& args, std::ostream& out) {
 void RegisterFitStages(engine::Registry& registry, engine::BenchRegistry& benches) {
   registry.Register(std::make_unique<ImportPlateCurves>());
   registry.Register(std::make_unique<MultipointFit>());
+  registry.Register(std::make_unique<PredictCurves>());
   benches.Register({"fit", "multipoint fit of 4 parameters to 10 000 residuals incl. covariance (--residuals N, --json)",
                     BenchFit});
 }

@@ -108,6 +108,63 @@ double StudentTQuantile(double probability, double dof) {
   return 0.5 * (lo + hi);
 }
 
+namespace {
+
+// Per-case model curves and statistics, in newtons, unweighted; rms_N and r2 over the cases
+// of positive weight.
+void EvaluateCases(const detail::Problem& problem, const detail::ParameterVector& value, std::vector<CaseResult>& cases,
+                   double& rms_N, double& r2) {
+  double ss_res = 0.0, ss_tot = 0.0, sum = 0.0;
+  int count = 0;
+  for (const detail::Observation& o : problem.observations) sum += o.data_N, ++count;
+  const double mean_all = count > 0 ? sum / count : 0.0;
+  for (int ci = 0; ci < static_cast<int>(problem.cases.size()); ++ci) {
+    const detail::CaseData& c = problem.cases[ci];
+    CaseResult cr;
+    cr.name = c.name;
+    for (const auto& g : c.groups) {
+      std::vector<int> plates;
+      for (int k : g) plates.push_back(c.contacts[k]);
+      cr.groups.push_back(plates);
+    }
+    cr.step = c.step;
+    cr.used.assign(c.used.begin(), c.used.end());
+    cr.loading_strain = c.loading_strain;
+    cr.strain = c.group_strain;
+    cr.force_data_N = c.group_force_N;
+    cr.force_model_N = detail::CaseModelForces(problem, ci, value);
+    cr.scale = c.scale;
+    cr.weight = c.weight;
+    double case_sum = 0.0, case_res = 0.0, case_tot = 0.0;
+    int points = 0;
+    for (int r = 0; r < c.rows(); ++r)
+      if (c.used[r])
+        for (int q = 0; q < c.num_groups(); ++q) case_sum += c.group_force_N[r * c.num_groups() + q], ++points;
+    const double case_mean = points > 0 ? case_sum / points : 0.0;
+    for (int r = 0; r < c.rows(); ++r) {
+      if (!c.used[r]) continue;
+      for (int q = 0; q < c.num_groups(); ++q) {
+        const int i = r * c.num_groups() + q;
+        const double e = cr.force_model_N[i] - cr.force_data_N[i];
+        case_res += e * e;
+        case_tot += (cr.force_data_N[i] - case_mean) * (cr.force_data_N[i] - case_mean);
+        if (c.weight > 0.0) {
+          ss_res += e * e;
+          ss_tot += (cr.force_data_N[i] - mean_all) * (cr.force_data_N[i] - mean_all);
+        }
+      }
+    }
+    cr.points = points;
+    cr.rms_N = points > 0 ? std::sqrt(case_res / points) : kNaN;
+    cr.r2 = case_tot > 0.0 ? 1.0 - case_res / case_tot : kNaN;
+    cases.push_back(std::move(cr));
+  }
+  rms_N = count > 0 ? std::sqrt(ss_res / count) : kNaN;
+  r2 = ss_tot > 0.0 ? 1.0 - ss_res / ss_tot : kNaN;
+}
+
+}  // namespace
+
 FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOptions& options) {
   if (auto message = options.Validate()) throw UserError(*message);
   FitResult result;
@@ -329,55 +386,42 @@ FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOpti
     }
   }
 
-  // Per-case model curves and statistics, in newtons, unweighted.
-  double ss_res = 0.0, ss_tot = 0.0, sum = 0.0;
-  int count = 0;
-  for (const detail::Observation& o : problem.observations) sum += o.data_N, ++count;
-  const double mean_all = count > 0 ? sum / count : 0.0;
-  for (int ci = 0; ci < static_cast<int>(problem.cases.size()); ++ci) {
-    const detail::CaseData& c = problem.cases[ci];
-    CaseResult cr;
-    cr.name = c.name;
-    for (const auto& g : c.groups) {
-      std::vector<int> plates;
-      for (int k : g) plates.push_back(c.contacts[k]);
-      cr.groups.push_back(plates);
-    }
-    cr.step = c.step;
-    cr.used.assign(c.used.begin(), c.used.end());
-    cr.loading_strain = c.loading_strain;
-    cr.strain = c.group_strain;
-    cr.force_data_N = c.group_force_N;
-    cr.force_model_N = detail::CaseModelForces(problem, ci, result.value);
-    cr.scale = c.scale;
-    cr.weight = c.weight;
-    double case_sum = 0.0, case_res = 0.0, case_tot = 0.0;
-    int points = 0;
-    for (int r = 0; r < c.rows(); ++r)
-      if (c.used[r])
-        for (int q = 0; q < c.num_groups(); ++q) case_sum += c.group_force_N[r * c.num_groups() + q], ++points;
-    const double case_mean = points > 0 ? case_sum / points : 0.0;
-    for (int r = 0; r < c.rows(); ++r) {
-      if (!c.used[r]) continue;
-      for (int q = 0; q < c.num_groups(); ++q) {
-        const int i = r * c.num_groups() + q;
-        const double e = cr.force_model_N[i] - cr.force_data_N[i];
-        case_res += e * e;
-        case_tot += (cr.force_data_N[i] - case_mean) * (cr.force_data_N[i] - case_mean);
-        if (c.weight > 0.0) {
-          ss_res += e * e;
-          ss_tot += (cr.force_data_N[i] - mean_all) * (cr.force_data_N[i] - mean_all);
-        }
-      }
-    }
-    cr.points = points;
-    cr.rms_N = points > 0 ? std::sqrt(case_res / points) : kNaN;
-    cr.r2 = case_tot > 0.0 ? 1.0 - case_res / case_tot : kNaN;
-    result.cases.push_back(std::move(cr));
-  }
-  result.rms_N = count > 0 ? std::sqrt(ss_res / count) : kNaN;
-  result.r2 = ss_tot > 0.0 ? 1.0 - ss_res / ss_tot : kNaN;
+  EvaluateCases(problem, result.value, result.cases, result.rms_N, result.r2);
   return result;
+}
+
+PredictionResult PredictCurves(const std::vector<PlateCurves>& curves, const FitOptions& fit_options,
+                               const std::array<double, kNumParameters>& value) {
+  FitOptions options = fit_options;
+  options.free.fill(false);  // nothing is fitted: every observation is a prediction
+  options.case_weights.clear();
+  options.initial = value;
+  for (int i = 0; i < kNumParameters; ++i)
+    options.lower[i] = std::min(options.lower[i], value[i]), options.upper[i] = std::max(options.upper[i], value[i]);
+  if (auto message = options.Validate()) throw UserError(*message);
+  PredictionResult result;
+  const detail::Problem problem = detail::BuildProblem(curves, options, result.warnings);
+  result.residuals = static_cast<int>(problem.observations.size());
+  EvaluateCases(problem, value, result.cases, result.rms_N, result.r2);
+  return result;
+}
+
+// cases/<case>/... of the fit and of the prediction (defined below).
+void WriteCaseResults(engine::ArtifactWriter& out, const std::vector<CaseResult>& cases);
+
+void PredictionResult::Write(engine::ArtifactWriter& out) const {
+  out.SetAttribute("", "rms_N", rms_N);
+  out.SetAttribute("", "r2", r2);
+  WriteCaseResults(out, cases);
+}
+
+Json PredictionResult::SummaryJson() const {
+  Json cases_json = Json::object();
+  for (const CaseResult& c : cases)
+    cases_json[c.name] = {{"rms_N", NumberOrNull(c.rms_N)}, {"r2", NumberOrNull(c.r2)}, {"points", c.points},
+                          {"plate_groups", c.groups}};
+  return {{"cases", cases_json}, {"residuals", residuals}, {"rms_N", NumberOrNull(rms_N)}, {"r2", NumberOrNull(r2)},
+          {"warnings", warnings}};
 }
 
 Json FitResult::SummaryJson() const {
@@ -467,6 +511,35 @@ Json FitResult::SummaryJson() const {
           {"minima", minima_json}};
 }
 
+void WriteCaseResults(engine::ArtifactWriter& out, const std::vector<CaseResult>& cases) {
+  std::vector<std::string> case_names;
+  for (const CaseResult& c : cases) {
+    case_names.push_back(c.name);
+    const std::string g = "cases/" + c.name + "/";
+    const std::size_t rows = c.step.size(), groups = c.groups.size();
+    std::vector<std::int64_t> step(c.step.begin(), c.step.end()), used(rows), group_of_plate(kPlates, -1);
+    for (std::size_t r = 0; r < rows; ++r) used[r] = c.used[r] ? 1 : 0;
+    for (std::size_t q = 0; q < groups; ++q)
+      for (int a : c.groups[q]) group_of_plate[a] = static_cast<std::int64_t>(q);
+    std::vector<double> residual(c.force_data_N.size()), weighted(c.force_data_N.size());
+    for (std::size_t i = 0; i < residual.size(); ++i) {
+      residual[i] = c.force_model_N[i] - c.force_data_N[i];
+      weighted[i] = std::sqrt(c.weight) * residual[i] / c.scale[i];
+    }
+    out.WriteInts(g + "step", step, {rows});
+    out.WriteInts(g + "used", used, {rows});
+    out.WriteInts(g + "group_of_plate", group_of_plate, {static_cast<std::size_t>(kPlates)});
+    out.WriteDoubles(g + "loading_strain", c.loading_strain, {rows});
+    out.WriteDoubles(g + "strain", c.strain, {rows, groups});
+    out.WriteDoubles(g + "force_data_N", c.force_data_N, {rows, groups});
+    out.WriteDoubles(g + "force_model_N", c.force_model_N, {rows, groups});
+    out.WriteDoubles(g + "residual_N", residual, {rows, groups});
+    out.WriteDoubles(g + "weighted_residual", weighted, {rows, groups});
+    out.SetAttribute(g + "force_model_N", "doc", "model force of each plate group (mean over its plates), N");
+  }
+  out.WriteStrings("case_names", case_names);
+}
+
 void FitResult::Write(engine::ArtifactWriter& out) const {
   const std::size_t np = kNumParameters, nf = free_index.size();
   std::vector<std::string> names(kParameterNames.begin(), kParameterNames.end()), free_names;
@@ -508,32 +581,7 @@ void FitResult::Write(engine::ArtifactWriter& out) const {
   out.SetAttribute("", "weighting", ToString(options.weighting));
   out.SetAttribute("", "cost", cost);
   out.SetAttribute("", "sigma2", sigma2);
-  std::vector<std::string> case_names;
-  for (const CaseResult& c : cases) {
-    case_names.push_back(c.name);
-    const std::string g = "cases/" + c.name + "/";
-    const std::size_t rows = c.step.size(), groups = c.groups.size();
-    std::vector<std::int64_t> step(c.step.begin(), c.step.end()), used(rows), group_of_plate(kPlates, -1);
-    for (std::size_t r = 0; r < rows; ++r) used[r] = c.used[r] ? 1 : 0;
-    for (std::size_t q = 0; q < groups; ++q)
-      for (int a : c.groups[q]) group_of_plate[a] = static_cast<std::int64_t>(q);
-    std::vector<double> residual(c.force_data_N.size()), weighted(c.force_data_N.size());
-    for (std::size_t i = 0; i < residual.size(); ++i) {
-      residual[i] = c.force_model_N[i] - c.force_data_N[i];
-      weighted[i] = std::sqrt(c.weight) * residual[i] / c.scale[i];
-    }
-    out.WriteInts(g + "step", step, {rows});
-    out.WriteInts(g + "used", used, {rows});
-    out.WriteInts(g + "group_of_plate", group_of_plate, {static_cast<std::size_t>(kPlates)});
-    out.WriteDoubles(g + "loading_strain", c.loading_strain, {rows});
-    out.WriteDoubles(g + "strain", c.strain, {rows, groups});
-    out.WriteDoubles(g + "force_data_N", c.force_data_N, {rows, groups});
-    out.WriteDoubles(g + "force_model_N", c.force_model_N, {rows, groups});
-    out.WriteDoubles(g + "residual_N", residual, {rows, groups});
-    out.WriteDoubles(g + "weighted_residual", weighted, {rows, groups});
-    out.SetAttribute(g + "force_model_N", "doc", "model force of each plate group (mean over its plates), N");
-  }
-  out.WriteStrings("case_names", case_names);
+  WriteCaseResults(out, cases);
 }
 
 std::string FitResult::BriefReport() const {

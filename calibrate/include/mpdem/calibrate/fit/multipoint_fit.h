@@ -164,6 +164,24 @@ struct FitResult {
 // the solver cannot run.
 FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOptions& options);
 
+// The law with fixed parameters against curves it may not have been fitted to (held-out
+// cases): the same observations, plate groups and statistics as the fit's cases.
+struct PredictionResult {
+  std::vector<CaseResult> cases;
+  int residuals = 0;
+  double rms_N = 0.0;
+  double r2 = 0.0;
+  std::vector<std::string> warnings;
+
+  engine::Json SummaryJson() const;
+  // Per-case model/data curves and residuals under cases/<case>/..., as the fit's.
+  void Write(engine::ArtifactWriter& out) const;
+};
+// `options` supplies the variant, the Hertz switch, the strain window and the weighting;
+// its free/initial/bounds are ignored. Throws UserError as FitMultipointLaw.
+PredictionResult PredictCurves(const std::vector<PlateCurves>& curves, const FitOptions& options,
+                               const std::array<double, kNumParameters>& value);
+
 // Two-sided Student-t quantile: t such that P(T <= t) = probability for `dof` degrees of
 // freedom (used for the 95% intervals).
 double StudentTQuantile(double probability, double dof);
