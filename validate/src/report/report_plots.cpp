@@ -104,7 +104,12 @@ void FitPlots(const FitInput& fit, std::size_t index, bool several, const Gnuplo
     const fs::path file =
         gp.WriteData("fit" + suffix + "_case" + std::to_string(k) + ".dat", data.str());
     const std::string f = Q(file.string());
-    force << "set title " << Q(c.name) << " noenhanced\nplot ";
+    // A case the fit gave weight 0 is held out: its line is the law's prediction.
+    const engine::Json& fit_case = fit.summary.contains("cases") && fit.summary["cases"].contains(c.name)
+                                       ? fit.summary["cases"][c.name]
+                                       : engine::Json::object();
+    const bool held_out = fit_case.is_object() && fit_case.value("weight", 1.0) == 0.0;
+    force << "set title " << Q(held_out ? c.name + " (held out)" : c.name) << " noenhanced\nplot ";
     residual << "set title " << Q(c.name)
              << " noenhanced\nplot 0 with lines lc rgb 'gray50' notitle";
     for (std::size_t g = 0; g < c.groups; ++g) {
@@ -141,7 +146,8 @@ void FitPlots(const FitInput& fit, std::size_t index, bool several, const Gnuplo
       {1, "contact_force" + suffix, "Contact force vs plate position [" + who + "]",
        "Force on each plate group vs the strain of the fastest plate, for every loading case: "
        "PD plate forces (points; open points lie outside the fit's strain window) and the "
-       "fitted multipoint law (lines). Plates with equal histories are averaged, as in the fit."});
+       "fitted multipoint law (lines); cases the fit held out (weight 0) say so in their title, "
+       "their line is a prediction. Plates with equal histories are averaged, as in the fit."});
   Render(gp, "fit_residuals" + suffix, residual.str(), size, files);
   drawn->plots.push_back(
       {5, "fit_residuals" + suffix, "Fit residuals per case [" + who + "]",
