@@ -105,6 +105,9 @@ const engine::ParamTable<PdStageOptions>& PdParams() {
       .Add("collapse_bond_ratio", &O::run, &R::collapse_bond_ratio,
            {.unit = "1", .minimum = 0.0, .maximum = 1.0,
             .doc = "collapse when a bond's projected length falls below this fraction"})
+      .Add("contact_radius_follows_stretch", &O::run, &R::contact_radius_follows_stretch,
+           {.doc = "contact radius of a node h/2 times the cube root of its family's volume ratio J (the "
+                   "half-spacing of material under a plate compresses with the node) instead of a fixed h/2"})
       .Add("pressure_cap_Pa", &O::run, &R::pressure_cap_Pa,
            {.unit = "Pa", .minimum = 0.0, .exclusive_minimum = true,
             .doc = "loading ends when the grain's mean pressure (virial of the plate forces) reaches this"})

@@ -19,22 +19,71 @@ constexpr double kPi = 3.14159265358979323846;
 struct Plates {
   std::array<bool, kPlates> present{};
   std::array<Vec3, kPlates> normal{};
-  std::array<double, kPlates> contact_plane{};  // d_a - r_c: nodes must satisfy n . y <= this
+  std::array<double, kPlates> contact_plane{};  // d_a - r_c: the contact plane of an undeformed node
+  // Contact radius (docs/design.md §3.4): r_c, or r_c lambda_i with the node's volumetric
+  // stretch lambda_i (ContactStretch) when `radius_follows_stretch`.
+  const Grain* grain = nullptr;
+  double contact_radius_m = 0.0;
+  bool radius_follows_stretch = false;
 };
 
 double Dot(const Vec3& n, const double* y) { return n[0] * y[0] + n[1] * y[1] + n[2] * y[2]; }
 
+// Volumetric stretch of node i's family at y, lambda_i = (1 - theta*_i)^(-1/3) with
+// theta*_i = (3/m_i) sum_j w |xi| e*, e* = |xi| (1 - c^3)/3, c = |xi|/|Y| (the finite dilatation of
+// docs/design.md §3.2): exactly J^(1/3) for a uniform deformation J, 1 undeformed. When `slope` is
+// given it receives, per bond of i, d lambda_i / d|Y| = (1 - theta*)^(-4/3) w |xi| c^4 / m_i.
+// All bonds count (a broken bond's e* is bounded by |xi|/3, and nodes under a plate are in
+// compression).
+double ContactStretch(const Grain& g, const std::vector<double>& y, int i, std::vector<double>* slope) {
+  double sum = 0.0;
+  if (slope) slope->clear();
+  for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+    const int j = g.neighbor[b];
+    const double d0 = y[3 * j] - y[3 * i], d1 = y[3 * j + 1] - y[3 * i + 1], d2 = y[3 * j + 2] - y[3 * i + 2];
+    const double len = g.bond_length_m[b], c = len / std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+    const double w = g.BondWeight(b) * len;
+    sum += w * len * (1.0 - c * c * c) / 3.0;
+    if (slope) slope->push_back(w * c * c * c * c);
+  }
+  const double one_minus = 1.0 - 3.0 * sum / g.weighted_volume[i];
+  if (slope) {
+    const double factor = std::pow(one_minus, -4.0 / 3.0) / g.weighted_volume[i];
+    for (double& s : *slope) s *= factor;
+  }
+  return std::cbrt(1.0 / one_minus);
+}
+
+// Nodes farther than this (in units of r_c) inside an undeformed node's contact plane are not
+// tested for contact: they would need lambda_i > 2 (J > 8) to touch.
+constexpr double kContactReach = 1.0;
+
+// Offset of node i's contact plane from that of an undeformed node, r_c (1 - lambda_i) >= 0 in
+// compression; 0 for a fixed contact radius.
+double ContactPlaneShift(const Plates& p, const std::vector<double>& y, int i, std::vector<double>* slope) {
+  if (!p.radius_follows_stretch) return 0.0;
+  return p.contact_radius_m * (1.0 - ContactStretch(*p.grain, y, i, slope));
+}
+
 // Puts nodes that crossed a plate back on it and stops their outward normal velocity. Cyclic
-// projections onto the half-spaces converge where two or three plates meet.
+// projections onto the half-spaces converge where two or three plates meet. The contact radius
+// of each node is taken at the positions before the projection.
 void ProjectOnPlates(const Plates& p, std::vector<double>& y, std::vector<double>* v) {
   const int n = static_cast<int>(y.size() / 3);
+  std::vector<double> shift(n, 0.0);
+  for (int i = 0; i < n; ++i) {
+    bool near = false;
+    for (int a = 0; a < kPlates; ++a)
+      near = near || (p.present[a] && Dot(p.normal[a], &y[3 * i]) - p.contact_plane[a] > -kContactReach * p.contact_radius_m);
+    if (near) shift[i] = ContactPlaneShift(p, y, i, nullptr);
+  }
   for (int i = 0; i < n; ++i) {
     double* yi = &y[3 * i];
     for (int sweep = 0; sweep < 20; ++sweep) {
       bool moved = false;
       for (int a = 0; a < kPlates; ++a) {
         if (!p.present[a]) continue;
-        const double gap = Dot(p.normal[a], yi) - p.contact_plane[a];
+        const double gap = Dot(p.normal[a], yi) - p.contact_plane[a] - shift[i];
         if (gap <= 0.0) continue;
         for (int c = 0; c < 3; ++c) yi[c] -= gap * p.normal[a][c];
         if (v) {
@@ -50,22 +99,45 @@ void ProjectOnPlates(const Plates& p, std::vector<double>& y, std::vector<double
   }
 }
 
-// One-sided penalty of the plates on the force density, f = k_w (n_a . y - (d_a - r_c)) (-n_a)
-// where a node crosses the contact plane; returns each plate's force (N, positive in
-// compression) and adds the penalty energy sum V k_w g^2 / 2 to *energy_J.
+// One-sided penalty of the plates on the force density. Node i overlaps plate a by
+// g = n_a . y_i - (d_a - rho_i), rho_i its contact radius (r_c, or r_c lambda_i); the energy is
+// sum V_i k_w g^2 / 2 over overlaps, and the force density its gradient: -k_w g (n_a + d rho_i/d y_i)
+// on i and -(V_i/V_j) k_w g d rho_i/d y_j on the nodes j of i's family, with
+// d rho_i / d y_j = r_c (d lambda_i/d|Y|) M_ij (M_ij = Y/|Y|) and d rho_i/d y_i = -sum_j of them.
+// Returns each plate's force, sum_i V_i k_w g (N, positive in compression; -dE/dd_a), and puts
+// the penalty energy in *energy_J.
 std::array<double, kPlates> AddPlatePenalty(const Plates& p, const Grain& g, const std::vector<double>& y,
                                             double stiffness, std::vector<double>& force, double* energy_J) {
   std::array<double, kPlates> reaction{};
   double energy = 0.0;
+  std::vector<double> slope;
   for (int i = 0; i < g.nodes; ++i) {
     const double* yi = &y[3 * i];
+    double nearest = -1e300;
+    for (int a = 0; a < kPlates; ++a)
+      if (p.present[a]) nearest = std::max(nearest, Dot(p.normal[a], yi) - p.contact_plane[a]);
+    if (nearest <= (p.radius_follows_stretch ? -kContactReach * p.contact_radius_m : 0.0)) continue;
+    const double shift = ContactPlaneShift(p, y, i, &slope);
     for (int a = 0; a < kPlates; ++a) {
       if (!p.present[a]) continue;
-      const double over = Dot(p.normal[a], yi) - p.contact_plane[a];
+      const double over = Dot(p.normal[a], yi) - p.contact_plane[a] - shift;
       if (over <= 0.0) continue;
-      for (int c = 0; c < 3; ++c) force[3 * i + c] -= stiffness * over * p.normal[a][c];
+      const double kg = stiffness * over;
+      for (int c = 0; c < 3; ++c) force[3 * i + c] -= kg * p.normal[a][c];
       reaction[a] += g.volume_m3[i] * stiffness * over;
       energy += 0.5 * g.volume_m3[i] * stiffness * over * over;
+      if (!p.radius_follows_stretch) continue;
+      // rho_i = r_c lambda_i: its gradient moves i's neighbours too (shift = r_c - rho_i).
+      for (std::int64_t b = g.offset[i]; b < g.offset[i + 1]; ++b) {
+        const int j = g.neighbor[b];
+        double m[3] = {y[3 * j] - yi[0], y[3 * j + 1] - yi[1], y[3 * j + 2] - yi[2]};
+        const double len = std::sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2]);
+        const double s = kg * p.contact_radius_m * slope[b - g.offset[i]] / len;  // k_w g d rho/d|Y| / |Y|
+        for (int c = 0; c < 3; ++c) {
+          force[3 * j + c] -= s * m[c] * g.volume_m3[i] / g.volume_m3[j];
+          force[3 * i + c] += s * m[c];
+        }
+      }
     }
   }
   if (energy_J) *energy_J = energy;
@@ -282,6 +354,9 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
   LpsKernel kernel(g, material);
 
   Plates plates;
+  plates.grain = &g;
+  plates.contact_radius_m = rc;
+  plates.radius_follows_stretch = o.contact_radius_follows_stretch;
   PlateRunResult out;
   for (int a = 0; a < kPlates; ++a) {
     plates.present[a] = o.loading.present[a];
@@ -323,7 +398,21 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
   std::vector<Sym3> inv_mass(n);
   const double penalty = o.contact_stiffness_factor * kernel.repulsion_constant() *
                          g.spacing_m * g.spacing_m * g.spacing_m / g.horizon_m;
-  const double penalty_mass = 0.25 * o.mass_safety * penalty;
+  // With a contact radius that follows the stretch, a contact's overlap also moves with the
+  // node's family: its stiffness row is bounded by k_w (1 + S)^2, S = r_c max_i sum_j
+  // d lambda_i/d|Y| (at the reference; the slope falls under compression).
+  double contact_coupling = 0.0;
+  if (o.contact_radius_follows_stretch) {
+    std::vector<double> slope;
+    for (int i = 0; i < n; ++i) {
+      ContactStretch(g, g.position_m, i, &slope);
+      double sum = 0.0;
+      for (double s : slope) sum += s;
+      contact_coupling = std::max(contact_coupling, rc * sum);
+    }
+  }
+  const double penalty_mass =
+      0.25 * o.mass_safety * penalty * (1.0 + contact_coupling) * (1.0 + contact_coupling);
 
   std::vector<double> y(g.position_m), y_prev(y), y_prev2(y), v(3 * n), force(3 * n),
       accel(3 * n), accel_old(3 * n);

@@ -178,6 +178,29 @@ TEST(PlateConfinement, UniaxialSmallStrainIsNearHertz) {
   }
 }
 
+// A contact radius that follows the node's stretch (docs/design.md §3.4) moves the family of
+// every node in contact: its force is the penalty energy's gradient, so the energy balance holds
+// as with the fixed radius, and the confined triaxial grain, whose half-spacing of material under
+// the plates is no longer rigid, carries less force at the same plate travel.
+TEST(PlateConfinement, ContactRadiusFollowingTheStretchKeepsTheEnergyBalance) {
+  const Grain g = SmallGrain(NodeSet::kShells, 10);
+  auto fixed = Options("triaxial", 0.15, 12), follows = fixed;
+  fixed.pressure_cap_Pa = follows.pressure_cap_Pa = 1e15;
+  follows.contact_radius_follows_stretch = true;
+  const auto a = RunPlateConfinement(g, Material(), fixed);
+  const auto b = RunPlateConfinement(g, Material(), follows);
+  ASSERT_EQ(LastValid(b), b.steps - 1);
+  EXPECT_EQ(b.unconverged_steps, 0);
+  const int k = b.steps - 1;
+  std::printf("[ contact radius follows stretch ] eps %.3f force %.1f N (fixed radius %.1f N), energy balance error "
+              "%.2e (fixed %.2e)\n",
+              b.strain[k], b.plate_force_N[k * kPlates], a.plate_force_N[k * kPlates], b.energy_balance_error,
+              a.energy_balance_error);
+  EXPECT_LT(std::abs(b.energy_balance_error), 0.01);
+  EXPECT_LT(b.contact_energy_J[k], 0.01 * b.strain_energy_J[k]);
+  EXPECT_LT(b.plate_force_N[k * kPlates], 0.9 * a.plate_force_N[k * kPlates]);
+}
+
 TEST(PlateConfinement, CollapseEndsTheCaseAtTheLastValidStep) {
   // Without the finite dilatation and the stabilisation, an elastic grain squeezed triaxially
   // far beyond eps 0.17 collapses (docs/design.md §3.5); detection ends the case there.

@@ -34,6 +34,11 @@ struct PlateRunOptions {
   // stall rule.
   int max_iterations = 50000;
   double contact_radius_factor = 0.5;  // r_c = factor * h
+  // The contact radius of node i is r_c lambda_i, lambda_i = J_i^(1/3) of its family (the
+  // half-spacing of material between the node and the plate is compressed with the node), instead
+  // of r_c fixed (docs/design.md §3.4). Off by default: it lowers the n = 10 Hertz ratio at
+  // eps 0.02 below 1 (data/pd/README.md).
+  bool contact_radius_follows_stretch = false;
   // Plate penalty k_w = factor * c_S h^3 / delta (c_S = 270 k/(pi delta^4)); the factor 1 of
   // the node-node repulsion is far too soft for the plates (docs/design.md §3.4). Tests check
   // that 10x stiffer changes the plate forces by < 2%.
