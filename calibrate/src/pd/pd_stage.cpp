@@ -108,6 +108,10 @@ const engine::ParamTable<PdStageOptions>& PdParams() {
       .Add("contact_radius_follows_stretch", &O::run, &R::contact_radius_follows_stretch,
            {.doc = "contact radius of a node h/2 times the cube root of its family's volume ratio J (the "
                    "half-spacing of material under a plate compresses with the node) instead of a fixed h/2"})
+      .Add("contact_radius_stretch_onset", &O::run, &R::contact_radius_stretch_onset,
+           {.unit = "1", .minimum = 0.5, .maximum = 1.0, .exclusive_minimum = true,
+            .doc = "with contact_radius_follows_stretch, the radius is h/2 min(1, J^(1/3)/onset): it shrinks "
+                   "only once the family's J^(1/3) falls below the onset (1: from the first compression)"})
       .Add("pressure_cap_Pa", &O::run, &R::pressure_cap_Pa,
            {.unit = "Pa", .minimum = 0.0, .exclusive_minimum = true,
             .doc = "loading ends when the grain's mean pressure (virial of the plate forces) reaches this"})

@@ -25,6 +25,7 @@ struct Plates {
   const Grain* grain = nullptr;
   double contact_radius_m = 0.0;
   bool radius_follows_stretch = false;
+  double stretch_onset = 1.0;  // rho_i = r_c min(1, lambda_i / onset)
 };
 
 double Dot(const Vec3& n, const double* y) { return n[0] * y[0] + n[1] * y[1] + n[2] * y[2]; }
@@ -58,11 +59,20 @@ double ContactStretch(const Grain& g, const std::vector<double>& y, int i, std::
 // tested for contact: they would need lambda_i > 2 (J > 8) to touch.
 constexpr double kContactReach = 1.0;
 
-// Offset of node i's contact plane from that of an undeformed node, r_c (1 - lambda_i) >= 0 in
-// compression; 0 for a fixed contact radius.
+// Offset of node i's contact plane from that of an undeformed node, r_c - rho_i >= 0 with
+// rho_i = r_c min(1, lambda_i / onset): the radius shrinks only once the family's volumetric
+// stretch falls below the onset (onset 1: from the first compression); 0 for a fixed contact
+// radius. `slope` receives d(lambda_i/onset)/d|Y| per bond (zeros above the onset).
 double ContactPlaneShift(const Plates& p, const std::vector<double>& y, int i, std::vector<double>* slope) {
   if (!p.radius_follows_stretch) return 0.0;
-  return p.contact_radius_m * (1.0 - ContactStretch(*p.grain, y, i, slope));
+  const double lambda = ContactStretch(*p.grain, y, i, slope) / p.stretch_onset;
+  if (lambda >= 1.0) {
+    if (slope) std::fill(slope->begin(), slope->end(), 0.0);
+    return 0.0;
+  }
+  if (slope)
+    for (double& s : *slope) s /= p.stretch_onset;
+  return p.contact_radius_m * (1.0 - lambda);
 }
 
 // Puts nodes that crossed a plate back on it and stops their outward normal velocity. Cyclic
@@ -242,6 +252,8 @@ std::optional<std::string> PlateRunOptions::Validate() const {
     m << "tolerance: " << tolerance << " must be in (0, 1)";
   else if (max_iterations < 1)
     m << "max_iterations: " << max_iterations << " must be >= 1";
+  else if (!(contact_radius_stretch_onset > 0.5) || !(contact_radius_stretch_onset <= 1.0))
+    m << "contact_radius_stretch_onset: " << contact_radius_stretch_onset << " must be in (0.5, 1]";
   else if (!(pressure_cap_Pa > 0.0))
     m << "pressure_cap_Pa: " << pressure_cap_Pa << " must be > 0";
   else if (loading.max_rate() * max_strain >= 0.9)
@@ -357,6 +369,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
   plates.grain = &g;
   plates.contact_radius_m = rc;
   plates.radius_follows_stretch = o.contact_radius_follows_stretch;
+  plates.stretch_onset = o.contact_radius_stretch_onset;
   PlateRunResult out;
   for (int a = 0; a < kPlates; ++a) {
     plates.present[a] = o.loading.present[a];
@@ -408,7 +421,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       ContactStretch(g, g.position_m, i, &slope);
       double sum = 0.0;
       for (double s : slope) sum += s;
-      contact_coupling = std::max(contact_coupling, rc * sum);
+      contact_coupling = std::max(contact_coupling, rc * sum / o.contact_radius_stretch_onset);
     }
   }
   const double penalty_mass =

@@ -9,6 +9,10 @@
 //   MPDEM_PD_DELTA_OVER_R=0.3              fixed horizon delta/R (horizon_factor = 0.3 n / 2)
 //                                          instead of the default horizon_factor 3 (delta = 3h)
 //   MPDEM_PD_THREADS=1                     threads per run (default 2)
+// and, for the two PdHighStrain tests, model variants:
+//   MPDEM_PD_STABILIZATION=0.1             gamma of the non-affine stabilisation
+//   MPDEM_PD_CONTACT_ONSET=0.97            contact radius follows the stretch, with this onset
+//   MPDEM_PD_CONTACT_FIXED=1               fixed contact radius
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -23,6 +27,17 @@ namespace mpdem::calibrate::pd {
 namespace {
 
 constexpr double kE = 5e9, kNu = 0.4;
+
+// The model variants of the environment (above) on top of the defaults.
+void ApplyModelEnv(LpsMaterial& m, PlateRunOptions& o) {
+  if (const char* env = std::getenv("MPDEM_PD_STABILIZATION")) m.stabilization = std::atof(env);
+  if (const char* env = std::getenv("MPDEM_PD_CONTACT_ONSET")) {
+    o.contact_radius_follows_stretch = true;
+    o.contact_radius_stretch_onset = std::atof(env);
+  }
+  if (const char* env = std::getenv("MPDEM_PD_CONTACT_FIXED"); env && std::atoi(env) == 1)
+    o.contact_radius_follows_stretch = false;
+}
 
 // Mean force of the rate-1 plates 0 and 6 at strain eps, linear between steps; NaN if the
 // case did not reach it before collapse. Steps that are valid, or unconverged but before any
@@ -146,6 +161,7 @@ TEST(PdHighStrain, ConfinedTriaxialForceIsPressureTimesFaceArea) {
     m.bulk_modulus_Pa = kE / (3 * (1 - 2 * kNu));
     m.shear_modulus_Pa = kE / (2 * (1 + kNu));
     m.yield_stress_Pa = yield;
+    ApplyModelEnv(m, o);
     const auto r = RunPlateConfinement(g, m, o);
     ASSERT_EQ(r.steps, 16);
     ASSERT_FALSE(r.collapsed_at_strain.has_value());
@@ -196,6 +212,7 @@ TEST(PdHighStrain, EveryCaseReachesMaxStrainOrTheCapWithoutCollapse) {
       PlateRunOptions o;
       o.loading = ParseLoadingCase(c);
       o.threads = threads_env ? std::atoi(threads_env) : 2;
+      ApplyModelEnv(m, o);
       const auto t0 = std::chrono::steady_clock::now();
       const auto r = RunPlateConfinement(g, m, o);
       const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

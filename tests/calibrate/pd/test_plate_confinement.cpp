@@ -163,13 +163,16 @@ TEST(PlateConfinement, BitwiseIdenticalForOneAndTwoThreads) {
 // Hertz: F = (4/3) E/(1 - nu^2) R^2 eps^(3/2) for a sphere between two rigid plates, each plate
 // advancing eps R. Coarse PD grains are stiffer at the very first contact (a few nodes carry the
 // load); the ratio and its trend with n are in data/pd/README.md.
+double HertzRatio(const Grain& g, const PlateRunResult& r, int k) {
+  const double hertz = 4.0 / 3.0 * kE / (1 - kNu * kNu) * g.radius_m * g.radius_m * std::pow(r.strain[k], 1.5);
+  return 0.5 * (r.plate_force_N[k * kPlates] + r.plate_force_N[k * kPlates + 6]) / hertz;
+}
+
 TEST(PlateConfinement, UniaxialSmallStrainIsNearHertz) {
   const Grain g = SmallGrain(NodeSet::kShells, 10);
   const auto r = RunPlateConfinement(g, Material(), Options("uniaxial", 0.04, 8));
   for (int k = 3; k < r.steps; ++k) {
-    const double eps = r.strain[k];
-    const double hertz = 4.0 / 3.0 * kE / (1 - kNu * kNu) * g.radius_m * g.radius_m * std::pow(eps, 1.5);
-    const double ratio = 0.5 * (r.plate_force_N[k * kPlates] + r.plate_force_N[k * kPlates + 6]) / hertz;
+    const double eps = r.strain[k], ratio = HertzRatio(g, r, k);
     std::printf("[ hertz n=10 ] eps %.3f  F_pd/F_hertz %.3f\n", eps, ratio);
     // Measured 1.055-1.242 at eps 0.02-0.04 (data/pd/README.md): the coarse grain is stiffer
     // than Hertz once a few nodes carry the load; 5% either side of that.
@@ -199,6 +202,40 @@ TEST(PlateConfinement, ContactRadiusFollowingTheStretchKeepsTheEnergyBalance) {
   EXPECT_LT(std::abs(b.energy_balance_error), 0.01);
   EXPECT_LT(b.contact_energy_J[k], 0.01 * b.strain_energy_J[k]);
   EXPECT_LT(b.plate_force_N[k * kPlates], 0.9 * a.plate_force_N[k * kPlates]);
+}
+
+// With an onset (rho_i = r_c min(1, lambda_i / onset)) the radius stays r_c at the first contact:
+// the n = 10 Hertz ratio is that of the fixed radius to eps 0.03 (data/pd/README.md), and the
+// confined grain still carries less force than with the fixed radius, with the same energy balance.
+TEST(PlateConfinement, ContactRadiusOnsetLeavesTheFirstContactAlone) {
+  const Grain g = SmallGrain(NodeSet::kShells, 10);
+  auto fixed = Options("uniaxial", 0.04, 8), onset = fixed;
+  onset.contact_radius_follows_stretch = true;
+  onset.contact_radius_stretch_onset = 0.97;
+  const auto a = RunPlateConfinement(g, Material(), fixed);
+  const auto b = RunPlateConfinement(g, Material(), onset);
+  for (int k = 3; k < b.steps; ++k) {
+    const double eps = b.strain[k], ratio = HertzRatio(g, b, k);
+    std::printf("[ hertz n=10 onset 0.97 ] eps %.3f  F_pd/F_hertz %.3f\n", eps, ratio);
+    EXPECT_GT(ratio, 1.0);
+    EXPECT_LT(ratio, 1.3);
+    if (eps < 0.0301) {
+      EXPECT_NEAR(b.plate_force_N[k * kPlates], a.plate_force_N[k * kPlates], 1e-3 * a.plate_force_N[k * kPlates]);
+    }
+  }
+  auto tri_fixed = Options("triaxial", 0.15, 12), tri = tri_fixed;
+  tri_fixed.pressure_cap_Pa = tri.pressure_cap_Pa = 1e15;
+  tri.contact_radius_follows_stretch = true;
+  tri.contact_radius_stretch_onset = 0.97;
+  const auto c = RunPlateConfinement(g, Material(), tri_fixed);
+  const auto d = RunPlateConfinement(g, Material(), tri);
+  ASSERT_EQ(LastValid(d), d.steps - 1);
+  EXPECT_EQ(d.unconverged_steps, 0);
+  const int k = d.steps - 1;
+  std::printf("[ contact radius onset 0.97 ] eps %.3f force %.1f N (fixed radius %.1f N), energy balance error %.2e\n",
+              d.strain[k], d.plate_force_N[k * kPlates], c.plate_force_N[k * kPlates], d.energy_balance_error);
+  EXPECT_LT(std::abs(d.energy_balance_error), 0.01);
+  EXPECT_LT(d.plate_force_N[k * kPlates], 0.95 * c.plate_force_N[k * kPlates]);
 }
 
 TEST(PlateConfinement, CollapseEndsTheCaseAtTheLastValidStep) {

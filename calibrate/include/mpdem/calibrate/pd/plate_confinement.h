@@ -39,6 +39,10 @@ struct PlateRunOptions {
   // of r_c fixed (docs/design.md §3.4). Off by default: it lowers the n = 10 Hertz ratio at
   // eps 0.02 below 1 (data/pd/README.md).
   bool contact_radius_follows_stretch = false;
+  // With contact_radius_follows_stretch: rho_i = r_c min(1, lambda_i / onset), the radius shrinks
+  // only once the family's volumetric stretch lambda_i = J_i^(1/3) falls below the onset, so the
+  // first (Hertz) contact keeps r_c. 1: from the first compression.
+  double contact_radius_stretch_onset = 1.0;
   // Plate penalty k_w = factor * c_S h^3 / delta (c_S = 270 k/(pi delta^4)); the factor 1 of
   // the node-node repulsion is far too soft for the plates (docs/design.md §3.4). Tests check
   // that 10x stiffer changes the plate forces by < 2%.
