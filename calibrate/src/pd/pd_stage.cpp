@@ -97,11 +97,15 @@ const engine::ParamTable<PdStageOptions>& PdParams() {
            {.unit = "1", .minimum = 0.0, .maximum = 0.9, .exclusive_minimum = true, .exclusive_maximum = true,
             .doc = "plate travel / R of a rate-1 plate at the last step"})
       .Add("steps", &O::run, &R::steps, {.minimum = 1, .doc = "load steps"})
+      .AddEnum("solver", &O::run, &R::solver, {pd::StepSolver::kNewton, pd::StepSolver::kAdr}, &pd::ToString,
+               {.doc = "load step solver: newton, inexact Newton-Krylov on the step's incremental energy "
+                       "(3-6 x fewer force evaluations); adr, adaptive dynamic relaxation (docs/design.md §3.5)"})
       .Add("tolerance", &O::run, &R::tolerance,
            {.unit = "1", .minimum = 0.0, .maximum = 1.0, .exclusive_minimum = true, .exclusive_maximum = true,
             .doc = "relaxation stops when |residual force| / max plate force is below this"})
       .Add("max_iterations", &O::run, &R::max_iterations,
-           {.minimum = 1, .doc = "relaxation iterations per load step before the step counts as unconverged"})
+           {.minimum = 1, .doc = "solver iterations (newton: Krylov, adr: relaxation; one force evaluation each) per load "
+                   "step before the step counts as unconverged"})
       .Add("collapse_bond_ratio", &O::run, &R::collapse_bond_ratio,
            {.unit = "1", .minimum = 0.0, .maximum = 1.0,
             .doc = "collapse when a bond's projected length falls below this fraction"})
@@ -151,15 +155,18 @@ PdSetup Setup(const Json& p) {
 class PlateConfinementStage final : public engine::StageKind {
  public:
   std::string name() const override { return "pd.plate_confinement"; }
+  // 5: the load steps are solved by inexact Newton-Krylov by default (`solver`; its
+  // equilibrium differs from adaptive dynamic relaxation's within the tolerance), force
+  // evaluations per step in the artifact.
   // 4: finite dilatation and non-affine stabilisation by default (no lattice collapse when
   // confined), the pressure cap, unloading, the porous crush; curves carry the step phase.
-  int version() const override { return 4; }
+  int version() const override { return 5; }
   std::string doc() const override {
     return "Peridynamic single grain (linear peridynamic solid with finite dilatation and non-affine "
            "stabilisation, Mitchell plasticity, optional porous crush and critical-stretch fracture) "
            "squeezed quasi-statically by up to 12 rigid frictionless plates along the dodecahedron face "
-           "normals, up to max_strain or the pressure cap, optionally unloaded; adaptive dynamic "
-           "relaxation per load step, stiff-penalty plate contact (1000 x c_S h^3/delta), rigid-mode "
+           "normals, up to max_strain or the pressure cap, optionally unloaded; inexact Newton-Krylov "
+           "(or adaptive dynamic relaxation) per load step, stiff-penalty plate contact (1000 x c_S h^3/delta), rigid-mode "
            "removal. Writes plate force vs distance per plate (PlateCurves schema, loading and "
            "unloading apart), mean pressure, energies, solver statistics and the final nodes.";
   }
@@ -214,6 +221,7 @@ class PlateConfinementStage final : public engine::StageKind {
     out.WriteDoubles("external_work_J", r.external_work_J, {steps});
     out.WriteDoubles("contact_energy_J", r.contact_energy_J, {steps});
     out.WriteInts("iterations", r.iterations, {steps});
+    out.WriteInts("force_evaluations", r.force_evaluations, {steps});
     out.WriteDoubles("residual", r.residual, {steps});
     out.WriteDoubles("damage_fraction", r.damage_fraction, {steps});
     out.WriteDoubles("rotation_deg", r.rotation_deg, {steps});

@@ -160,6 +160,8 @@ GrainState MeanPressure(const Grain& g, const std::vector<double>& theta, const 
 
 }  // namespace
 
+std::string ToString(StepSolver solver) { return solver == StepSolver::kNewton ? "newton" : "adr"; }
+
 std::optional<std::string> PlateRunOptions::Validate() const {
   std::ostringstream m;
   if (!(max_strain > 0.0) || !(max_strain < 0.9))
@@ -326,7 +328,8 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
   const double penalty_mass = 0.25 * o.mass_safety * penalty;
 
   std::vector<double> y(g.position_m), y_prev(y), y_prev2(y), v(3 * n), force(3 * n),
-      accel(3 * n), accel_old(3 * n);
+      accel(3 * n), accel_old(3 * n), y_probe(3 * n), y_base(3 * n), force_probe(3 * n), force_raw(3 * n),
+      linear_residual(3 * n), step(3 * n);
   const double travel_per_step = o.max_strain * R / o.steps;
   const double force_floor = 1e-9 * material.bulk_modulus_Pa * g.spacing_m * g.spacing_m;
   std::array<double, kPlates> force_prev{}, d_prev = out.initial_distance_m;
@@ -349,92 +352,226 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       y = y_prev;
     ProjectOnPlates(plates, y, nullptr);
     kernel.BuildShortRangePairs(y, 2.0 * g.spacing_m);
-    // Nodes within 2h of a plate may touch it during the step: they carry the penalty mass
-    // (along that plate's normal, or isotropically), so the step stays stable.
-    for (int i = 0; i < n; ++i) {
-      Sym3 m{bond_mass[i], bond_mass[i], bond_mass[i], 0.0, 0.0, 0.0};
-      for (int a = 0; a < kPlates; ++a) {
-        if (!plates.present[a] || Dot(plates.normal[a], &y[3 * i]) <= plates.contact_plane[a] - 2.0 * g.spacing_m) continue;
-        if (!o.anisotropic_contact_mass) {
-          for (int c = 0; c < 3; ++c) m[c] += penalty_mass;
-          break;
+    // Relaxation masses at `at`: nodes within `reach` of a plate's contact plane carry the
+    // penalty mass (along that plate's normal, or isotropically).
+    auto set_masses = [&](const std::vector<double>& at, double reach) {
+      for (int i = 0; i < n; ++i) {
+        Sym3 m{bond_mass[i], bond_mass[i], bond_mass[i], 0.0, 0.0, 0.0};
+        for (int a = 0; a < kPlates; ++a) {
+          if (!plates.present[a] || Dot(plates.normal[a], &at[3 * i]) <= plates.contact_plane[a] - reach) continue;
+          if (!o.anisotropic_contact_mass) {
+            for (int c = 0; c < 3; ++c) m[c] += penalty_mass;
+            break;
+          }
+          const Vec3& nv = plates.normal[a];
+          m[0] += penalty_mass * nv[0] * nv[0];
+          m[1] += penalty_mass * nv[1] * nv[1];
+          m[2] += penalty_mass * nv[2] * nv[2];
+          m[3] += penalty_mass * nv[0] * nv[1];
+          m[4] += penalty_mass * nv[0] * nv[2];
+          m[5] += penalty_mass * nv[1] * nv[2];
         }
-        const Vec3& nv = plates.normal[a];
-        m[0] += penalty_mass * nv[0] * nv[0];
-        m[1] += penalty_mass * nv[1] * nv[1];
-        m[2] += penalty_mass * nv[2] * nv[2];
-        m[3] += penalty_mass * nv[0] * nv[1];
-        m[4] += penalty_mass * nv[0] * nv[2];
-        m[5] += penalty_mass * nv[1] * nv[2];
+        inv_mass[i] = Inverse(m);
       }
-      inv_mass[i] = Inverse(m);
-    }
-    std::fill(v.begin(), v.end(), 0.0);
-
+    };
+    // adr: nodes within 2h of a plate may touch it during the step, so the explicit step stays
+    // stable; newton (a preconditioner, no stability limit) takes the nodes in contact at each
+    // accepted point.
+    set_masses(y, o.solver == StepSolver::kAdr ? 2.0 * g.spacing_m : 0.0);
     std::array<double, kPlates> reaction{};
-    double residual = 1e300, best_residual = 1e300, best_residual_ago = 1e300, checkpoint_residual = 1e300;
+    double residual = 1e300;
     bool converged = false, stalled = false, inverted = false;
-    std::int64_t it = 0;
-    for (; it < o.max_iterations; ++it) {
-      kernel.ComputeForce(y, force, o.threads);
-      reaction = AddPlatePenalty(plates, g, y, penalty, force, nullptr);
-      if (o.remove_rigid_modes) RemoveRigidModes(g, y, inv_mass, free_translation, force);
+    std::int64_t it = 0, evaluations = 0;
+    // Force density at `at` with the plate penalty, the free rigid modes removed; the plate
+    // reactions go to *rxn. Returns the residual ||V F|| / force scale.
+    // `raw` (optional) receives the force before the rigid modes are removed.
+    auto evaluate = [&](const std::vector<double>& at, std::vector<double>& f, std::array<double, kPlates>& rxn,
+                        std::vector<double>* raw = nullptr) {
+      kernel.ComputeForce(at, f, o.threads);
+      rxn = AddPlatePenalty(plates, g, at, penalty, f, nullptr);
+      if (raw) *raw = f;
+      if (o.remove_rigid_modes) RemoveRigidModes(g, at, inv_mass, free_translation, f);
+      ++evaluations;
       double norm2 = 0.0, scale = force_floor;
       for (int i = 0; i < n; ++i)
-        for (int c = 0; c < 3; ++c) norm2 += (force[3 * i + c] * g.volume_m3[i]) * (force[3 * i + c] * g.volume_m3[i]);
+        for (int c = 0; c < 3; ++c) norm2 += (f[3 * i + c] * g.volume_m3[i]) * (f[3 * i + c] * g.volume_m3[i]);
       for (int a = 0; a < kPlates; ++a)
-        if (plates.present[a]) scale = std::max(scale, std::abs(reaction[a]));
+        if (plates.present[a]) scale = std::max(scale, std::abs(rxn[a]));
       // Unloading towards zero force: the residual is measured against 1% of the largest
       // force of the loading, else the last steps would chase a vanishing scale.
       if (phase == 1) scale = std::max(scale, 0.01 * peak_force);
-      residual = std::sqrt(norm2) / scale;
-      if (residual < o.tolerance) {
-        converged = true;
-        break;
-      }
-      // Stalled relaxation (collapse, docs/design.md §3.5): no halving of the best residual in 2000
-      // iterations ends the step as unconverged when some bond is squeezed below 0.3 of its
-      // length, or when the residual is still above kStallResidual x tolerance (1% of the
-      // plate force: no equilibrium in sight; at n = 12 such triaxial steps sat at 4-8% for
-      // 20 000 iterations). A plateau close to the tolerance is slow relaxation (e.g. at the
-      // onset of yield: a step converged at 3 108 iterations after a plateau), so it goes on.
+      return std::sqrt(norm2) / scale;
+    };
+    // Stalled relaxation (collapse, docs/design.md §3.5), on the clock of force evaluations: no
+    // halving of the best residual in 2000 evaluations ends the step as unconverged when some
+    // bond is squeezed below 0.3 of its length, or when the residual is still above
+    // kStallResidual x tolerance (1% of the plate force: no equilibrium in sight; at n = 12 such
+    // triaxial steps sat at 4-8% for 20 000 iterations of adr). A plateau close to the
+    // tolerance is slow relaxation (e.g. at the onset of yield: an adr step converged at 3 108
+    // iterations after a plateau), so it goes on. Sets `inverted` or `stalled`; true: stop.
+    double best_residual = 1e300, best_residual_ago = 1e300, checkpoint_residual = 1e300;
+    std::int64_t next_check = 1000;
+    auto stop_relaxing = [&](std::int64_t clock) {
       if (residual < best_residual) best_residual = residual;
-      if (it % 1000 == 0 && it > 0) {
-        // An inverted bond (projected length <= 0) is collapse whatever the relaxation does
-        // next (docs/design.md §3.5): end the step here instead of relaxing a crushed grain.
-        const double bond_ratio = kernel.MinBondRatio(y);
-        if (bond_ratio <= 0.0) {
-          inverted = true;
+      if (clock < next_check) return false;
+      next_check += 1000;
+      // An inverted bond (projected length <= 0) is collapse whatever the relaxation does
+      // next (docs/design.md §3.5): end the step here instead of relaxing a crushed grain.
+      const double bond_ratio = kernel.MinBondRatio(y);
+      if (bond_ratio <= 0.0) return inverted = true;
+      if (clock >= 3000 && best_residual > 0.5 * best_residual_ago &&
+          (best_residual > kStallResidual * o.tolerance || bond_ratio < 0.3))
+        return stalled = true;
+      best_residual_ago = checkpoint_residual;
+      checkpoint_residual = best_residual;
+      return false;
+    };
+
+    if (o.solver == StepSolver::kAdr) {
+      std::fill(v.begin(), v.end(), 0.0);
+      for (; it < o.max_iterations; ++it) {
+        residual = evaluate(y, force, reaction);
+        if (residual < o.tolerance) {
+          converged = true;
           break;
         }
-        if (it >= 3000 && best_residual > 0.5 * best_residual_ago &&
-            (best_residual > kStallResidual * o.tolerance || bond_ratio < 0.3)) {
-          stalled = true;
+        if (stop_relaxing(it)) break;  // adr: one evaluation per iteration
+        for (int i = 0; i < n; ++i) Apply(inv_mass[i], &force[3 * i], &accel[3 * i]);
+        // Damping from the Rayleigh quotient of the local diagonal stiffness (Kilic & Madenci):
+        // c = 2 sqrt(u^T K u / u^T u), K_kk = -(a_k^n - a_k^{n-1}) / v_k^{n-1/2}.
+        double c = 0.0;
+        if (it > 0) {
+          double num = 0.0, den = 0.0;
+          for (int k = 0; k < 3 * n; ++k) {
+            const double u = y[k] - g.position_m[k];
+            if (v[k] != 0.0) num += u * u * (-(accel[k] - accel_old[k]) / v[k]);
+            den += u * u;
+          }
+          if (den > 0.0 && num > 0.0) c = std::min(2.0, 2.0 * std::sqrt(num / den));
+        }
+        if (it == 0) {
+          for (int k = 0; k < 3 * n; ++k) v[k] = 0.5 * accel[k];
+        } else {
+          for (int k = 0; k < 3 * n; ++k) v[k] = ((2.0 - c) * v[k] + 2.0 * accel[k]) / (2.0 + c);
+        }
+        for (int k = 0; k < 3 * n; ++k) y[k] += v[k];
+        std::swap(accel, accel_old);
+      }
+    } else {
+      // Inexact Newton-Krylov on the step's incremental energy E(y), whose negative gradient is
+      // the nodal force r = V F (docs/design.md §3.5). Each Newton iteration solves K d = r at y
+      // by preconditioned linear conjugate gradient, K = -dr/dy the tangent of the trial state
+      // (plastic return and contact set included) applied by a forward difference of the force,
+      //   K q = -(F(y + eps q) - F(y)) / eps,   max_k |eps q_k| = 1e-6 h,
+      // preconditioned by the relaxation masses of the nodes in contact, z = Lambda^-1 F with the
+      // free rigid modes removed (Q^T z = 0). The Krylov loop stops once the linear residual is
+      // below eta |r| (eta: Eisenstat & Walker, SIAM J. Sci. Comput. 17:16, 1996, choice 2), at
+      // non-positive curvature, or after kMaxKrylov iterations (a truncated Newton step: at a
+      // change of the contact set the tangent is a poor model beyond a few iterations); then a
+      // line search along d from alpha = 1. Iterations count the Krylov iterations (one force
+      // evaluation each).
+      constexpr int kMaxKrylov = 20;
+      constexpr double kSlopeRatio = 0.5;
+      constexpr int kMaxSecantSteps = 4;
+      std::vector<double>& z = accel;      // preconditioned residual
+      std::vector<double>& q = accel_old;  // CG direction
+      std::vector<double>& d = v;          // Newton step
+      auto weighted_dot = [&](const std::vector<double>& f, const std::vector<double>& w) {  // sum_i V_i f_i . w_i
+        double sum = 0.0;
+        for (int i = 0; i < n; ++i)
+          sum += g.volume_m3[i] * (f[3 * i] * w[3 * i] + f[3 * i + 1] * w[3 * i + 1] + f[3 * i + 2] * w[3 * i + 2]);
+        return sum;
+      };
+      auto nodal_norm = [&](const std::vector<double>& f) {  // |V F|, the residual's norm
+        double sum = 0.0;
+        for (int i = 0; i < n; ++i)
+          for (int c = 0; c < 3; ++c) sum += (g.volume_m3[i] * f[3 * i + c]) * (g.volume_m3[i] * f[3 * i + c]);
+        return std::sqrt(sum);
+      };
+      auto precondition = [&](const std::vector<double>& f, std::vector<double>& out) {
+        for (int i = 0; i < n; ++i) Apply(inv_mass[i], &f[3 * i], &out[3 * i]);
+      };
+      // Line search along d from y for the zero of the slope s(alpha) = r(y + alpha d).d: a
+      // first trial at alpha = 1, then secant steps through the last two points while
+      // |s(alpha)| > kSlopeRatio s(0) (e.g. a plate contact switching on inside the interval),
+      // each within a factor 4 of the present alpha. Leaves y, the force and the residual at
+      // the accepted point.
+      auto line_search = [&](double s0) {
+        y_base = y;
+        double alpha = 1.0, a_prev = 0.0, s_prev = s0;
+        for (int trial = 0;; ++trial) {
+          for (int k = 0; k < 3 * n; ++k) y[k] = y_base[k] + alpha * d[k];
+          set_masses(y, 0.0);
+          residual = evaluate(y, force, reaction, &force_raw);
+          const double s_alpha = weighted_dot(force, d);
+          if (std::abs(s_alpha) <= kSlopeRatio * s0 || trial == kMaxSecantSteps || s_alpha == s_prev) return;
+          // No positive curvature between the points: go twice as far while descending, else back.
+          const double curvature = (s_prev - s_alpha) / (alpha - a_prev);
+          const double next = curvature > 0.0 ? alpha + s_alpha / curvature : (s_alpha > 0.0 ? 2.0 * alpha : 0.5 * alpha);
+          a_prev = alpha;
+          s_prev = s_alpha;
+          alpha = std::clamp(next, 0.25 * a_prev, 4.0 * a_prev);
+        }
+      };
+      residual = evaluate(y, force, reaction, &force_raw);
+      double eta = 0.5, residual_before = residual;
+      for (int newton = 0; it < o.max_iterations; ++newton) {
+        if (residual < o.tolerance) {
+          converged = true;
           break;
         }
-        best_residual_ago = checkpoint_residual;
-        checkpoint_residual = best_residual;
-      }
-      for (int i = 0; i < n; ++i) Apply(inv_mass[i], &force[3 * i], &accel[3 * i]);
-      // Damping from the Rayleigh quotient of the local diagonal stiffness (Kilic & Madenci):
-      // c = 2 sqrt(u^T K u / u^T u), K_kk = -(a_k^n - a_k^{n-1}) / v_k^{n-1/2}.
-      double c = 0.0;
-      if (it > 0) {
-        double num = 0.0, den = 0.0;
-        for (int k = 0; k < 3 * n; ++k) {
-          const double u = y[k] - g.position_m[k];
-          if (v[k] != 0.0) num += u * u * (-(accel[k] - accel_old[k]) / v[k]);
-          den += u * u;
+        if (stop_relaxing(evaluations)) break;
+        if (newton > 0) {  // Eisenstat-Walker choice 2 (gamma 0.9, exponent 2) with their safeguard
+          const double reduction = residual / residual_before;
+          const double safeguard = 0.9 * eta * eta;
+          eta = 0.9 * reduction * reduction;
+          if (safeguard > 0.1) eta = std::max(eta, safeguard);
+          // No tighter than the tolerance needs, no looser than 0.5.
+          eta = std::clamp(eta, std::min(0.5, 0.5 * o.tolerance / residual), 0.5);
         }
-        if (den > 0.0 && num > 0.0) c = std::min(2.0, 2.0 * std::sqrt(num / den));
+        residual_before = residual;
+        linear_residual = force;
+        std::fill(d.begin(), d.end(), 0.0);
+        precondition(linear_residual, z);
+        q = z;
+        double rz = weighted_dot(linear_residual, z);
+        const double target = eta * nodal_norm(linear_residual);
+        for (int j = 0; j < kMaxKrylov && it < o.max_iterations; ++j) {
+          double q_max = 0.0;
+          for (double c : q) q_max = std::max(q_max, std::abs(c));
+          if (!(q_max > 0.0)) break;
+          const double eps = 1e-6 * g.spacing_m / q_max;
+          for (int k = 0; k < 3 * n; ++k) y_probe[k] = y[k] + eps * q[k];
+          std::vector<double>& kq = force_probe;
+          kernel.ComputeForce(y_probe, kq, o.threads);
+          AddPlatePenalty(plates, g, y_probe, penalty, kq, nullptr);
+          ++evaluations;
+          ++it;
+          for (int k = 0; k < 3 * n; ++k) kq[k] = -(kq[k] - force_raw[k]) / eps;
+          const double qkq = weighted_dot(kq, q);
+          if (!(qkq > 0.0)) {
+            if (j == 0) d = q;  // the preconditioned force, scaled by the line search
+            break;
+          }
+          const double a = rz / qkq;
+          for (int k = 0; k < 3 * n; ++k) {
+            d[k] += a * q[k];
+            linear_residual[k] -= a * kq[k];
+          }
+          if (o.remove_rigid_modes) RemoveRigidModes(g, y, inv_mass, free_translation, linear_residual);
+          if (nodal_norm(linear_residual) <= target) break;
+          precondition(linear_residual, z);
+          const double rz_next = weighted_dot(linear_residual, z);
+          for (int k = 0; k < 3 * n; ++k) q[k] = z[k] + rz_next / rz * q[k];
+          rz = rz_next;
+        }
+        double s0 = weighted_dot(force, d);
+        if (!(s0 > 0.0)) {  // not a descent direction: along the preconditioned force instead
+          precondition(force, d);
+          s0 = weighted_dot(force, d);
+        }
+        line_search(s0);
       }
-      if (it == 0) {
-        for (int k = 0; k < 3 * n; ++k) v[k] = 0.5 * accel[k];
-      } else {
-        for (int k = 0; k < 3 * n; ++k) v[k] = ((2.0 - c) * v[k] + 2.0 * accel[k]) / (2.0 + c);
-      }
-      for (int k = 0; k < 3 * n; ++k) y[k] += v[k];
-      std::swap(accel, accel_old);
     }
 
     // Step bookkeeping.
@@ -494,6 +631,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     out.contact_energy_J.push_back(penalty_energy);
     out.external_work_J.push_back(work);
     out.iterations.push_back(it);
+    out.force_evaluations.push_back(evaluations);
     out.residual.push_back(residual);
     out.damage_fraction.push_back(damaged / vol);
     out.rotation_deg.push_back(NetRotationDeg(g, y));
@@ -504,7 +642,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     {
       std::ostringstream m;
       m << (phase == 0 ? "load" : "unload") << " step " << s << " strain " << strain << ": " << it
-        << " iterations, residual " << residual << ", max plate force "
+        << " iterations, " << evaluations << " force evaluations, residual " << residual << ", max plate force "
         << *std::max_element(reaction.begin(), reaction.end()) << " N, mean pressure "
         << state.mean_pressure_Pa << " Pa, rotation " << out.rotation_deg.back() << " deg";
       say("info", m.str());

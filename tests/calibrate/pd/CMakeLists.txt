@@ -1,7 +1,7 @@
 # Tests of the peridynamic single grain (docs/design.md §3). Closed forms first (test_lps), then the
 # plate runs (test_plate_confinement), the stage (test_pd_stage) and, labelled slow, the
 # resolution study that data/pd/convergence.md records.
-add_executable(test_pd test_plates.cpp test_lps.cpp test_plate_confinement.cpp test_pd_stage.cpp)
+add_executable(test_pd test_plates.cpp test_lps.cpp test_plate_confinement.cpp test_step_solver.cpp test_pd_stage.cpp)
 target_link_libraries(test_pd PRIVATE mpdem::calibrate GTest::gtest_main mpdem_warnings)
 target_include_directories(test_pd PRIVATE ${MPDEM_SOURCE_DIR}/calibrate/src)
 gtest_discover_tests(test_pd TEST_PREFIX "pd." TEST_FILTER "-*Threads*" DISCOVERY_TIMEOUT 60

@@ -4,11 +4,16 @@
 // Contact is a stiff one-sided penalty on the gap to the plane n_a . y = d_a - r_c (a kinematic
 // constraint, projecting nodes back every iteration, makes the relaxation chatter without
 // converging). The predictor still puts penetrating nodes back on the plates. Each load step is
-// solved by adaptive dynamic relaxation (Kilic & Madenci, Theor. Appl. Fract. Mech. 53:194,
-// 2010) from a predictor; the grain's rigid translation and rotation are removed from every
-// iteration's acceleration, weighted by the relaxation masses (docs/design.md §3.4):
+// solved from a predictor by one of two solvers (docs/design.md §3.5):
+//   newton  inexact Newton-Krylov on the step's incremental energy (strain, repulsion, trial
+//           dissipation, plate penalty), whose negative gradient the force is while the plastic
+//           state is committed only at converged steps: preconditioned linear conjugate
+//           gradient on the tangent (a forward difference of the force), then a line search;
+//   adr     adaptive dynamic relaxation (Kilic & Madenci, Theor. Appl. Fract. Mech. 53:194, 2010).
+// Both use the relaxation masses Lambda_i as preconditioner and remove the grain's free rigid
+// translation and rotation from the preconditioned force, weighted by them (docs/design.md §3.4):
 //   a = G f - G Q (Q^T G Q)^-1 Q^T G f,  G = blockdiag(Lambda_i^-1 / V_i), Q the six rigid modes.
-// A step whose residual stops falling (no halving in 2000 iterations) while far from the
+// A step whose residual stops falling (no halving in 2000 force evaluations) while far from the
 // tolerance or with crushed bonds ends early as unconverged ("stalled"); two stalled steps in a
 // row, a crushed bond, or an unconverged step with bonds below 0.3 of their length is collapse.
 #pragma once
@@ -24,14 +29,20 @@
 
 namespace mpdem::calibrate::pd {
 
+// The load step solver (above).
+enum class StepSolver { kNewton, kAdr };
+std::string ToString(StepSolver solver);
+
 struct PlateRunOptions {
   LoadingCase loading;
+  StepSolver solver = StepSolver::kNewton;
   double max_strain = 0.3;           // plate travel / R for rate 1 at the last step
   int steps = 40;
   double tolerance = 1e-4;           // |residual force| / plate-force scale
-  // Per load step. 50 000: at n = 24 the first step of ratio:0 converged at 20 241 iterations
-  // (the residual falls late and fast); steps that find no equilibrium end earlier by the
-  // stall rule.
+  // Solver iterations per load step (newton: Krylov iterations; adr: relaxation iterations;
+  // one force evaluation each). 50 000: with adr at n = 24 the first step of ratio:0
+  // converged at 20 241 iterations (the residual falls late and fast); steps that find no
+  // equilibrium end earlier by the stall rule.
   int max_iterations = 50000;
   double contact_radius_factor = 0.5;  // r_c = factor * h
   // Plate penalty k_w = factor * c_S h^3 / delta (c_S = 270 k/(pi delta^4)); the factor 1 of
@@ -68,7 +79,8 @@ struct PlateRunResult {
   std::vector<double> residual, damage_fraction, rotation_deg, min_bond_ratio, strain;
   std::vector<double> mean_pressure_Pa, grain_volume_m3;  // virial pressure, sum V_i J_i
   std::vector<int> phase;                                 // 0 loading, 1 unloading
-  std::vector<std::int64_t> iterations;
+  std::vector<std::int64_t> iterations;         // solver iterations per step
+  std::vector<std::int64_t> force_evaluations;  // force evaluations per step (the cost)
   std::vector<bool> converged, valid;
   int unconverged_steps = 0;
   std::optional<double> collapsed_at_strain;  // strain of the last valid step before collapse
