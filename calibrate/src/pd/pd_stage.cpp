@@ -102,7 +102,7 @@ const engine::ParamTable<PdStageOptions>& PdParams() {
                        "(3-6 x fewer force evaluations); adr, adaptive dynamic relaxation (docs/design.md §3.5)"})
       .Add("tolerance", &O::run, &R::tolerance,
            {.unit = "1", .minimum = 0.0, .maximum = 1.0, .exclusive_minimum = true, .exclusive_maximum = true,
-            .doc = "relaxation stops when |residual force| / max plate force is below this"})
+            .doc = "a load step has converged when |residual force| / max plate force is below this"})
       .Add("max_iterations", &O::run, &R::max_iterations,
            {.minimum = 1, .doc = "solver iterations (newton: Krylov, adr: relaxation; one force evaluation each) per load "
                    "step before the step counts as unconverged"})
