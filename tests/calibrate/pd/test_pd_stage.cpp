@@ -52,9 +52,9 @@ TEST(PdStage, DefaultsMatchTheIssue) {
   const Json p = Resolved(kind, Json::object());
   EXPECT_EQ(p["radius_m"], 5e-4);
   EXPECT_EQ(p["node_set"], "shells");
-  // The issue's 20, raised to 24 by the resolution table it asks the default to come from
-  // (data/pd/convergence.md).
-  EXPECT_EQ(p["nodes_across"], 24);
+  // The resolution the convergence table selects (data/pd/convergence.md: from 28 to 32 every
+  // case changes by less than 5%).
+  EXPECT_EQ(p["nodes_across"], 28);
   EXPECT_EQ(p["horizon_factor"], 3.0);
   EXPECT_EQ(p["influence"], "one");
   EXPECT_EQ(p["youngs_modulus_Pa"], 5e9);
