@@ -99,6 +99,8 @@ GlobalResult GlobalSearchStart(const Problem& full, const ParameterVector& start
   result.evaluations = obj.evaluations;
   result.evaluated = std::move(obj.evaluated);
   // Halton points (bases 2, 3, 5, 7, 11; Halton, Numer. Math. 2:84, 1960) in the search space.
+  // Costed on the multi-start's smaller observation set: the sample only ranks basins.
+  const Problem sample_problem = ReducedProblem(full, kMultiStartObservations);
   constexpr int kSamples = 1024;
   constexpr int kBases[kNumParameters] = {2, 3, 5, 7, 11};
   for (int s = 1; s <= kSamples; ++s) {
@@ -112,7 +114,7 @@ GlobalResult GlobalSearchStart(const Problem& full, const ParameterVector& start
       zs[k] = lo[k] + r * (hi[k] - lo[k]);
     }
     const ParameterVector x = obj.ToParameters(zs);
-    const double cost = Cost(problem, x);
+    const double cost = Cost(sample_problem, x);
     if (std::isfinite(cost)) result.sampled.emplace_back(x, cost);
   }
   return result;

@@ -105,8 +105,9 @@ class ImportPlateCurves final : public engine::StageKind {
 class MultipointFit final : public engine::StageKind {
  public:
   std::string name() const override { return "calibrate.multipoint_fit"; }
-  // 2: Levenberg-Marquardt from several starts (the lowest of the distinct minima).
-  int version() const override { return 2; }
+  // 2: Levenberg-Marquardt from several starts (the lowest of the distinct minima); 3: the
+  // Halton sample costed on the multi-start's 250 observations.
+  int version() const override { return 3; }
   std::string doc() const override {
     return "Fits the multipoint law (docs/design.md) to plate curves: closed-form start from log-log "
            "slopes, NLopt bounded global search and a Halton sample, Ceres Levenberg-Marquardt with autodiff from "
