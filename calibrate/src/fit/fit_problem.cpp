@@ -87,7 +87,25 @@ int Parameter(const std::string& name, const std::string& path) {
   return *i;
 }
 
+// `strain_window` of the fit and of the prediction stage: [strain_min, strain_max].
+engine::ParamSpec StrainWindowSpec(std::string doc) {
+  return {.name = "strain_window", .type = engine::ParamType::kArray, .unit = "1", .doc = std::move(doc)};
+}
+Json WriteStrainWindow(const FitOptions& o) { return Json::array({o.strain_min, o.strain_max}); }
+void ReadStrainWindow(const Json& v, FitOptions& o) {
+  if (!v.is_array() || v.size() != 2) throw UserError("strain_window: expected [min, max], got " + v.dump());
+  o.strain_min = Number(v[0], "strain_window[0]");
+  o.strain_max = Number(v[1], "strain_window[1]");
+}
+
 }  // namespace
+
+const engine::ParamTable<FitOptions>& FitOptions::PredictionParams() {
+  static const auto* table = &(*new engine::ParamTable<FitOptions>)
+      .AddCustom(StrainWindowSpec("[min, max] loading strain of the steps compared (default: the whole curve)"),
+                 WriteStrainWindow, ReadStrainWindow);
+  return *table;
+}
 
 // calibrate.multipoint_fit's parameters, one row each; FitOptions' member initialisers are
 // the defaults.
@@ -150,15 +168,8 @@ const engine::ParamTable<FitOptions>& FitOptions::Params() {
               o.upper[p] = Number(value[1], path + "[1]");
             }
           })
-      .AddCustom(
-          {.name = "strain_window", .type = ParamType::kArray, .unit = "1",
-           .doc = "[min, max] loading strain (largest plate strain) of the steps used"},
-          [](const O& o) { return Json::array({o.strain_min, o.strain_max}); },
-          [](const Json& v, O& o) {
-            if (!v.is_array() || v.size() != 2) throw UserError("strain_window: expected [min, max], got " + v.dump());
-            o.strain_min = Number(v[0], "strain_window[0]");
-            o.strain_max = Number(v[1], "strain_window[1]");
-          })
+      .AddCustom(StrainWindowSpec("[min, max] loading strain (largest plate strain) of the steps used"),
+                 WriteStrainWindow, ReadStrainWindow)
       .AddCustom(
           {.name = "case_weights", .type = ParamType::kObject, .unit = "1",
            .doc = "weight per case name {CASE: w}, default 1; 0 leaves a case out"},

@@ -157,7 +157,7 @@ class PredictCurves final : public engine::StageKind {
            "Hertz switch and plate groups: per-case R2 and RMS error, and which cases the fit used (fitted) or "
            "not (held out).";
   }
-  std::vector<ParamSpec> params() const override { return PredictParams().Specs(); }
+  std::vector<ParamSpec> params() const override { return fit::FitOptions::PredictionParams().Specs(); }
   std::vector<InputSpec> inputs() const override {
     InputSpec law;
     law.role = "law";
@@ -174,34 +174,29 @@ class PredictCurves final : public engine::StageKind {
   }
   std::optional<std::string> Check(const Json& params) const override {
     try {
-      const PredictOptions o = PredictParams().Read(params);
-      if (!(o.strain_min < o.strain_max))
-        return "strain_window: need min < max, got [" + std::to_string(o.strain_min) + ", " +
-               std::to_string(o.strain_max) + "]";
+      return fit::FitOptions::PredictionParams().Read(params).Validate();
     } catch (const UserError& e) {
       return std::string(e.what());
     }
-    return std::nullopt;
   }
   Json Run(engine::StageContext& ctx) const override {
-    const PredictOptions p = PredictParams().Read(ctx.params);
+    // The strain window from the params, the rest of the options from the fit's summary.
+    fit::FitOptions options = fit::FitOptions::PredictionParams().Read(ctx.params);
     const engine::InputArtifact* law_input = ctx.Input("law");
     const Json& fit = law_input->summary;
     const std::string where = "input `law` (" + law_input->label + ")";
-    fit::FitOptions options;
     std::array<double, fit::kNumParameters> value{};
     try {
-      options.variant = *law::VariantFromString(fit.at("law").get<std::string>());
+      // .value(): an unknown name throws std::bad_optional_access, reported below.
+      options.variant = law::VariantFromString(fit.at("law").get<std::string>()).value();
       options.hertz = fit.at("hertz").get<bool>();
-      options.plate_groups = *fit::PlateGroupsFromString(fit.at("plate_groups").get<std::string>());
+      options.plate_groups = fit::PlateGroupsFromString(fit.at("plate_groups").get<std::string>()).value();
       for (int i = 0; i < fit::kNumParameters; ++i)
         value[i] = fit.at("parameters").at(fit::kParameterNames[i]).at("value").get<double>();
     } catch (const std::exception& e) {
       throw UserError(where + ": not a calibrate.multipoint_fit summary with law, hertz, plate_groups and "
                       "parameters.NAME.value (" + std::string(e.what()) + ")");
     }
-    options.strain_min = p.strain_min;
-    options.strain_max = p.strain_max;
     std::vector<PlateCurves> curves;
     for (const engine::InputArtifact& input : ctx.inputs.at("curves")) curves.push_back(PlateCurves::Read(input.Open()));
     const fit::PredictionResult result = fit::PredictCurves(curves, options, value);
@@ -228,26 +223,6 @@ class PredictCurves final : public engine::StageKind {
     return summary;
   }
 
- private:
-  struct PredictOptions {
-    double strain_min = 0.0;
-    double strain_max = 1.0;
-  };
-  static const engine::ParamTable<PredictOptions>& PredictParams() {
-    using O = PredictOptions;
-    static const auto* table = &(*new engine::ParamTable<O>)
-        .AddCustom(
-            {.name = "strain_window", .type = engine::ParamType::kArray, .unit = "1",
-             .doc = "[min, max] loading strain of the steps compared (default: the whole curve)"},
-            [](const O& o) { return Json::array({o.strain_min, o.strain_max}); },
-            [](const Json& v, O& o) {
-              if (!v.is_array() || v.size() != 2 || !v[0].is_number() || !v[1].is_number())
-                throw UserError("strain_window: expected [min, max], got " + v.dump());
-              o.strain_min = v[0].get<double>();
-              o.strain_max = v[1].get<double>();
-            });
-    return *table;
-  }
 };
 
 // `mpdem bench fit [--residuals N] [--global direct_l|crs2|none] [--json]`: the whole fit

@@ -163,6 +163,21 @@ void EvaluateCases(const detail::Problem& problem, const detail::ParameterVector
   r2 = ss_tot > 0.0 ? 1.0 - ss_res / ss_tot : kNaN;
 }
 
+// Counts a Levenberg-Marquardt result as `count` more starts of the first known minimum within
+// search distance `same`, or adds it as a new minimum. `keep_lower`: a known minimum takes the
+// lower-cost position (refined minima); else it keeps the first (coarse minima, the starts of
+// the refinement).
+void AddMinimum(std::vector<LocalMinimum>& minima, const FitOptions& options, const detail::ParameterVector& value,
+                double cost, int count, double same, bool keep_lower) {
+  for (LocalMinimum& m : minima)
+    if (detail::SearchDistance(options, m.value, value) < same) {
+      m.starts += count;
+      if (keep_lower && cost < m.cost) m.value = value, m.cost = cost;
+      return;
+    }
+  minima.push_back({value, cost, count});
+}
+
 }  // namespace
 
 FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOptions& options) {
@@ -205,11 +220,7 @@ FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOpti
     std::vector<LocalMinimum> coarse;
     for (const detail::ParameterVector& start : starts) {
       const detail::LocalResult r = detail::SolveLocal(reduced, start, Loss::kNone, /*coarse=*/true);
-      if (!r.usable || !std::isfinite(r.cost)) continue;
-      bool known = false;
-      for (LocalMinimum& m : coarse)
-        if (detail::SearchDistance(options, m.value, r.value) < kSameCoarseMinimum) ++m.starts, known = true;
-      if (!known) coarse.push_back({r.value, r.cost, 1});
+      if (r.usable && std::isfinite(r.cost)) AddMinimum(coarse, options, r.value, r.cost, 1, kSameCoarseMinimum, false);
     }
     double lowest = std::numeric_limits<double>::infinity();
     for (const LocalMinimum& m : coarse) lowest = std::min(lowest, m.cost);
@@ -238,15 +249,7 @@ FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOpti
       continue;
     }
     result.starts_run += count;
-    bool known = false;
-    for (LocalMinimum& m : result.minima)
-      if (detail::SearchDistance(options, m.value, local.value) < kSameMinimum) {
-        m.starts += count;
-        if (local.cost < m.cost) m.value = local.value, m.cost = local.cost;
-        known = true;
-        break;
-      }
-    if (!known) result.minima.push_back({local.value, local.cost, count});
+    AddMinimum(result.minima, options, local.value, local.cost, count, kSameMinimum, true);
     if (!best || local.cost < best->cost) best = std::move(local);
   }
   if (!best)

@@ -126,7 +126,8 @@ int RunSolverBench(const std::vector<std::string>& args, std::ostream& out) {
   double max_strain = 0.15;
   std::vector<std::string> cases = {"uniaxial", "triaxial", "ratio:0", "ratio:0.25", "ratio:0.5"};
   bool json = false;
-  app.add_option("--nodes-across", nodes_across, "nodes across the diameter (the stage's default is 24)")
+  app.add_option("--nodes-across", nodes_across,
+                 "nodes across the diameter (the stage's default is " + std::to_string(GrainOptions{}.nodes_across) + ")")
       ->check(CLI::Range(4, 200));
   app.add_option("--max-strain", max_strain, "plate travel / R at the last step")->check(CLI::Range(0.001, 0.6));
   app.add_option("--steps", steps, "load steps")->check(CLI::Range(1, 10000));

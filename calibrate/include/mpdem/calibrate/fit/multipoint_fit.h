@@ -89,6 +89,8 @@ struct FitOptions {
   // The parameters of calibrate.multipoint_fit, one row per member (defaults: the member
   // initialisers above).
   static const engine::ParamTable<FitOptions>& Params();
+  // The parameters of calibrate.predict_curves: the fit's strain_window, the same reader.
+  static const engine::ParamTable<FitOptions>& PredictionParams();
   // From stage params (absent ones keep their defaults). Throws UserError naming the
   // parameter (dotted path) when malformed; does not call Validate().
   static FitOptions FromParams(const engine::Json& params);
