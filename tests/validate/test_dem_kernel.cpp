@@ -719,31 +719,43 @@ TEST(DemKernel, PassThreeGrainLoopsAreTheScalarRulesInEveryVariant) {
   SKIP_IF_VARIANTS_NOT_COMPARED();
 }
 
+// Also with a threshold tau_0 (60% of the grain's tau): pass 1 applies it as the law does.
 TEST(DemKernel, GrainBetweenTwoWallsGivesPlateForce) {
-  Options o;
-  LawSetup law;
-  Walls w = NoWalls();
-  w.bottom = w.ram = true;
-  const double eps = 0.08;
-  w.bottom_z_m = -kR * (1.0 - eps);
-  w.ram_z_m = kR * (1.0 - eps);
-  System system(o, law, w, {0.0}, {0.0}, {0.0}, {kR});
-  system.ComputeForces(1);
-  const double e_bottom = (kR - (0.0 - w.bottom_z_m)) / kR, e_ram = (kR - (w.ram_z_m - 0.0)) / kR;
-  const double strains[2] = {e_bottom, e_ram};
-  // Exactly the law with the kernel's pow backend, and the fit's PlateForces to rounding.
-  double eta_p[2], force[2], plate_force[2];
-  const law::Grain grain = GrainOf(o, kR);
-  const auto state = law::ComputeGrainState(law.parameters, grain, strains, 2, eta_p, VectorPow{});
-  for (int k = 0; k < 2; ++k)
-    force[k] = law::ContactForceFromEtaP(law.parameters, law.variant, state, strains[k], eta_p[k]) +
-               law::HertzForce(law.parameters.hertz_scale, grain, strains[k]);
-  law::PlateForces(law.parameters, law.variant, grain, true, strains, 2, plate_force);
-  EXPECT_EQ(system.loads().ram_force_N, force[1]);
-  EXPECT_EQ(system.loads().bottom_force_N, force[0]);
-  for (int k = 0; k < 2; ++k) EXPECT_NEAR(force[k], plate_force[k], 4e-16 * plate_force[k]);
-  EXPECT_GT(force[1], 0.0);
-  EXPECT_NEAR(system.fz()[0], 0.0, 1e-12 * force[1]);
+  for (const double threshold_fraction : {0.0, 0.6}) {
+    Options o;
+    LawSetup law;
+    Walls w = NoWalls();
+    w.bottom = w.ram = true;
+    const double eps = 0.08;
+    w.bottom_z_m = -kR * (1.0 - eps);
+    w.ram_z_m = kR * (1.0 - eps);
+    const double e_bottom = (kR - (0.0 - w.bottom_z_m)) / kR, e_ram = (kR - (w.ram_z_m - 0.0)) / kR;
+    const double strains[2] = {e_bottom, e_ram};
+    // Exactly the law with the kernel's pow backend, and the fit's PlateForces to rounding.
+    double eta_p[2], force[2], plate_force[2];
+    const law::Grain grain = GrainOf(o, kR);
+    law.parameters.threshold =
+        threshold_fraction * law::ComputeGrainState(law.parameters, grain, strains, 2).tau;
+    System system(o, law, w, {0.0}, {0.0}, {0.0}, {kR});
+    system.ComputeForces(1);
+    const auto state =
+        law::ComputeGrainState(law.parameters, grain, strains, 2, eta_p, VectorPow{});
+    for (int k = 0; k < 2; ++k)
+      force[k] =
+          law::ContactForceFromEtaP(law.parameters, law.variant, state, strains[k], eta_p[k]) +
+          law::HertzForce(law.parameters.hertz_scale, grain, strains[k]);
+    law::PlateForces(law.parameters, law.variant, grain, true, strains, 2, plate_force);
+    EXPECT_EQ(system.loads().ram_force_N, force[1]);
+    EXPECT_EQ(system.loads().bottom_force_N, force[0]);
+    for (int k = 0; k < 2; ++k) EXPECT_NEAR(force[k], plate_force[k], 4e-16 * plate_force[k]);
+    EXPECT_GT(force[1], 0.0);
+    EXPECT_NEAR(system.fz()[0], 0.0, 1e-12 * force[1]);
+    if (threshold_fraction > 0.0) {  // the multipoint part is smaller than without the threshold
+      const auto free_state = law::ComputeGrainState(LawSetup{}.parameters, grain, strains, 2);
+      EXPECT_LT(state.pressure, free_state.pressure);
+      EXPECT_GT(state.pressure, 0.0);
+    }
+  }
 }
 
 // A dense random cloud with velocities, friction and damping: pair forces are equal and

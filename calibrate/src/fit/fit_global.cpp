@@ -14,7 +14,8 @@ namespace mpdem::calibrate::fit::detail {
 
 namespace {
 
-bool LogScaled(const FitOptions& o, int i) { return (i == 0 || i == 4) && o.lower[i] > 0.0; }
+// The amplitudes A and hertz_scale and the yield pressure ratio span decades.
+bool LogScaled(const FitOptions& o, int i) { return (i == 0 || i == 4 || i == 7) && o.lower[i] > 0.0; }
 
 struct Objective {
   const Problem* problem;
@@ -98,11 +99,11 @@ GlobalResult GlobalSearchStart(const Problem& full, const ParameterVector& start
   result.cost = Cost(full, obj.best);
   result.evaluations = obj.evaluations;
   result.evaluated = std::move(obj.evaluated);
-  // Halton points (bases 2, 3, 5, 7, 11; Halton, Numer. Math. 2:84, 1960) in the search space.
+  // Halton points (the first primes as bases; Halton, Numer. Math. 2:84, 1960) in the search space.
   // Costed on the multi-start's smaller observation set: the sample only ranks basins.
   const Problem sample_problem = ReducedProblem(full, kMultiStartObservations);
   constexpr int kSamples = 1024;
-  constexpr int kBases[kNumParameters] = {2, 3, 5, 7, 11};
+  constexpr int kBases[kNumParameters] = {2, 3, 5, 7, 11, 13, 17, 19, 23, 29};
   for (int s = 1; s <= kSamples; ++s) {
     std::vector<double> zs(n);
     for (unsigned k = 0; k < n; ++k) {

@@ -102,7 +102,8 @@ void ReadStrainWindow(const Json& v, FitOptions& o) {
 
 const engine::ParamTable<FitOptions>& FitOptions::PredictionParams() {
   static const auto* table = &(*new engine::ParamTable<FitOptions>)
-      .AddCustom(StrainWindowSpec("[min, max] loading strain of the steps compared (default: the whole curve)"),
+      .AddCustom(StrainWindowSpec("[min, max] loading strain (of an unloading step, the largest of its "
+                                  "history) of the steps compared (default: the whole curve)"),
                  WriteStrainWindow, ReadStrainWindow);
   return *table;
 }
@@ -119,11 +120,14 @@ const engine::ParamTable<FitOptions>& FitOptions::Params() {
     return j;
   };
   static const auto* table = &(*new engine::ParamTable<O>)
-      .AddEnum("law", &O::variant, {law::Variant::kSeed, law::Variant::kVariational}, &law::ToString,
-               {.doc = "force variant: seed (the talk's) or variational (dE/du)"})
+      .AddEnum("law", &O::variant, {law::Variant::kSeed, law::Variant::kVariational, law::Variant::kPlastic},
+               &law::ToString,
+               {.doc = "force variant: seed (the talk's), variational (dE/du) or plastic (elastic-plastic pair "
+                       "contact with unloading, fitted to loading and unloading steps)"})
       .AddCustom(
           {.name = "free", .type = ParamType::kArray,
-           .doc = "free parameters, a subset of A, p, m, beta, hertz_scale; the rest stay at `initial`"},
+           .doc = "free parameters, a subset of A, p, m, beta, hertz_scale, threshold and (law plastic) pair_beta, "
+                   "yield_ratio, recovery, unloading_exponent; the rest stay at `initial`"},
           [names_of](const O& o) { return names_of(o.free); },
           [](const Json& f, O& o) {
             if (!f.is_array()) throw UserError("free: expected an array of parameter names");
@@ -168,7 +172,8 @@ const engine::ParamTable<FitOptions>& FitOptions::Params() {
               o.upper[p] = Number(value[1], path + "[1]");
             }
           })
-      .AddCustom(StrainWindowSpec("[min, max] loading strain (largest plate strain) of the steps used"),
+      .AddCustom(StrainWindowSpec("[min, max] loading strain (largest plate strain; of an unloading step, "
+                                  "the largest of its history) of the steps used"),
                  WriteStrainWindow, ReadStrainWindow)
       .AddCustom(
           {.name = "case_weights", .type = ParamType::kObject, .unit = "1",
@@ -228,6 +233,29 @@ std::optional<std::string> FitOptions::Validate() const {
   if (lower[0] < 0.0) return "bounds.A: lower bound " + Fmt(lower[0]) + " must be >= 0";
   if (lower[4] < 0.0) return "bounds.hertz_scale: lower bound " + Fmt(lower[4]) + " must be >= 0";
   if (free[4] && !hertz) return "free: hertz_scale is free but hertz is false";
+  if (lower[5] < 0.0) return "bounds.threshold: lower bound " + Fmt(lower[5]) + " must be >= 0";
+  // (tau - tau_0)^m with m < 1 has an unbounded slope at the threshold: an infinite contact
+  // stiffness for the DEM's time step and a singular Jacobian for the fit.
+  if ((free[5] || initial[5] > 0.0) && lower[2] < 1.0)
+    return "bounds.m: lower bound " + Fmt(lower[2]) +
+           " must be >= 1 with a threshold (free or > 0): (tau - tau_0)^m with m < 1 has an "
+           "unbounded slope at tau_0";
+  if (variant == law::Variant::kPlastic) {
+    // The plastic contact: s_y = (pi y / 2H)^2 needs H > 0 and y > 0; lambda is a fraction.
+    if (!hertz) return "hertz: the plastic law's pair term is its elastic-plastic contact: hertz must be true";
+    if (!(lower[4] > 0.0))
+      return "bounds.hertz_scale: lower bound " + Fmt(lower[4]) + " must be > 0 for the plastic law";
+    if (!(lower[7] > 0.0)) return "bounds.yield_ratio: lower bound " + Fmt(lower[7]) + " must be > 0";
+    if (lower[8] < 0.0 || upper[8] > 1.0)
+      return "bounds.recovery: [" + Fmt(lower[8]) + ", " + Fmt(upper[8]) + "] must lie within [0, 1]";
+    if (!(lower[9] > 0.0)) return "bounds.unloading_exponent: lower bound " + Fmt(lower[9]) + " must be > 0";
+    if (lower[6] < 0.0) return "bounds.pair_beta: lower bound " + Fmt(lower[6]) + " must be >= 0";
+  } else {
+    for (int i = kFirstPlasticParameter; i < kNumParameters; ++i)
+      if (free[i])
+        return std::string("free: ") + kParameterNames[i] + " is a parameter of the plastic law only (law is " +
+               law::ToString(variant) + ")";
+  }
   if (!(strain_min < strain_max) || !std::isfinite(strain_min) || !std::isfinite(strain_max))
     return "strain_window: need min < max, got [" + Fmt(strain_min) + ", " + Fmt(strain_max) + "]";
   std::set<std::string> seen;
@@ -290,9 +318,11 @@ Problem BuildProblem(const std::vector<PlateCurves>& curves, const FitOptions& o
     for (int a = 0; a < kPlates; ++a)
       if (in.present[a]) c.contacts.push_back(a);
     if (c.contacts.empty()) throw TaskError("case " + c.name + ": no plate is present");
+    // Seed and variational have no unloading branch: their fit sees the loading steps only.
+    const bool with_unloading = options.variant == law::Variant::kPlastic;
     std::vector<int> valid;
     for (int s = 0; s < in.steps(); ++s)
-      if (in.step_valid[s] && in.loading(s)) valid.push_back(s);  // the law's loading branch
+      if (in.step_valid[s] && (with_unloading || in.loading(s))) valid.push_back(s);
     // Plates whose distances coincide at every valid step form a group (tolerance 1e-6 R,
     // for curves imported through text).
     const double tol = 1e-6 * in.radius_m;
@@ -317,6 +347,15 @@ Problem BuildProblem(const std::vector<PlateCurves>& curves, const FitOptions& o
     }
     const int n = static_cast<int>(c.contacts.size());
     const int g = c.num_groups();
+    // The contacts' largest strains up to each step, over every step of the curve (an
+    // unconverged step still moved the plates).
+    std::vector<double> strain_max(static_cast<std::size_t>(in.steps()) * n);
+    for (int s = 0; s < in.steps(); ++s)
+      for (int k = 0; k < n; ++k) {
+        const double e = in.strain(s, c.contacts[k]);
+        const double before = s > 0 ? strain_max[(s - 1) * n + k] : e;
+        strain_max[s * n + k] = std::isfinite(e) && e > before ? e : before;
+      }
     for (int s : valid) {
       double loading = -std::numeric_limits<double>::infinity();
       bool finite = true;
@@ -327,8 +366,17 @@ Problem BuildProblem(const std::vector<PlateCurves>& curves, const FitOptions& o
       if (!finite) throw TaskError("case " + c.name + ": step " + std::to_string(s) + " is valid but has a non-finite distance or force");
       c.step.push_back(s);
       c.loading_strain.push_back(loading);
-      c.used.push_back(loading >= options.strain_min && loading <= options.strain_max);
-      for (int k = 0; k < n; ++k) c.contact_strain.push_back(in.strain(s, c.contacts[k]));
+      // An unloading step counts by the largest strain of its history, so that the window
+      // keeps or drops a branch whole.
+      double window_strain = loading;
+      if (!in.loading(s))
+        for (int k = 0; k < n; ++k) window_strain = std::max(window_strain, strain_max[s * n + k]);
+      c.used.push_back(window_strain >= options.strain_min && window_strain <= options.strain_max);
+      c.unloading.push_back(!in.loading(s));
+      for (int k = 0; k < n; ++k) {
+        c.contact_strain.push_back(in.strain(s, c.contacts[k]));
+        c.contact_strain_max.push_back(strain_max[s * n + k]);
+      }
       for (int q = 0; q < g; ++q) {
         double eps = 0.0, force = 0.0;
         for (int k : c.groups[q]) {
@@ -387,6 +435,14 @@ Problem BuildProblem(const std::vector<PlateCurves>& curves, const FitOptions& o
     if (used_rows == 0)
       warnings.push_back("case " + c.name + ": no valid step has its loading strain in strain_window [" +
                          Fmt(options.strain_min) + ", " + Fmt(options.strain_max) + "]");
+  }
+  if (options.free[kRecovery] || options.free[kUnloadingExponent]) {
+    int unloading = 0;
+    for (const Observation& o : problem.observations) unloading += problem.cases[o.case_index].unloading[o.row];
+    if (unloading == 0)
+      throw UserError(std::string("free: ") + (options.free[kRecovery] ? "recovery" : "unloading_exponent") +
+                      " describes unloading, but no case has an unloading step in strain_window (run "
+                      "pd.plate_confinement with unload: true, or fix the parameter)");
   }
   int free_count = 0;
   for (bool f : options.free) free_count += f ? 1 : 0;

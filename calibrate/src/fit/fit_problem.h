@@ -22,8 +22,10 @@ struct CaseData {
   std::vector<std::vector<int>> groups;  // positions in `contacts` of each plate group
   std::vector<int> step;                 // valid steps of the artifact
   std::vector<char> used;                // step in the strain window
+  std::vector<char> unloading;           // step on the unloading branch (plastic variant only)
   std::vector<double> loading_strain;    // [rows]
   std::vector<double> contact_strain;    // [rows x contacts]
+  std::vector<double> contact_strain_max;  // [rows x contacts] largest strain up to the row's step
   std::vector<double> group_strain;      // [rows x groups]
   std::vector<double> group_force_N;     // [rows x groups] mean of the group's plate forces
   std::vector<double> scale;             // [rows x groups] residual scale s
@@ -32,6 +34,7 @@ struct CaseData {
   int rows() const { return static_cast<int>(step.size()); }
   int num_groups() const { return static_cast<int>(groups.size()); }
   const double* strains(int row) const { return contact_strain.data() + row * contacts.size(); }
+  const double* strain_maxima(int row) const { return contact_strain_max.data() + row * contacts.size(); }
 };
 
 struct Observation {
@@ -56,18 +59,25 @@ Problem BuildProblem(const std::vector<PlateCurves>& curves, const FitOptions& o
 
 template <typename T>
 law::Parameters<T> LawParameters(const T* x) {
-  return law::Parameters<T>{x[0], x[1], x[2], x[3], x[4]};
+  return law::Parameters<T>{x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9]};
 }
 
-// Model force of one plate group at one row (mean over its plates, N).
+// Model force of one plate group at one row (mean over its plates, N): the multipoint term
+// and, when `pair` is set, the variant's pair term (Hertz when `hertz`, the plastic contact
+// with the row's strain history).
 template <typename T>
 T GroupForce(const law::Parameters<T>& law, law::Variant variant, bool hertz, const CaseData& c,
-             const law::GrainState<T>& state, int row, int group) {
+             const law::GrainState<T>& state, int row, int group, bool pair = true) {
   const double* strain = c.strains(row);
+  const double* strain_max = c.strain_maxima(row);
+  const bool plastic = variant == law::Variant::kPlastic;
+  const T theta_max =
+      plastic ? law::ThetaMax<T>(strain, strain_max, static_cast<int>(c.contacts.size())) : T(0);
   T sum = T(0);
   for (int k : c.groups[group]) {
     sum += law::ContactForce(law, variant, state, strain[k]);
-    if (hertz) sum += law::HertzForce(law.hertz_scale, c.grain, strain[k]);
+    if (pair && (plastic || hertz))
+      sum += law::PairForce(law, variant, c.grain, hertz, strain[k], state.theta, strain_max[k], theta_max);
   }
   return sum / T(static_cast<double>(c.groups[group].size()));
 }

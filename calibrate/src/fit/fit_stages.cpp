@@ -106,8 +106,9 @@ class MultipointFit final : public engine::StageKind {
  public:
   std::string name() const override { return "calibrate.multipoint_fit"; }
   // 2: Levenberg-Marquardt from several starts (the lowest of the distinct minima); 3: the
-  // Halton sample costed on the multi-start's 250 observations.
-  int version() const override { return 3; }
+  // Halton sample costed on the multi-start's 250 observations; 4: ten parameters (threshold
+  // and the plastic law), per-case step_phase in the artifact.
+  int version() const override { return 4; }
   std::string doc() const override {
     return "Fits the multipoint law (docs/design.md) to plate curves: closed-form start from log-log "
            "slopes, NLopt bounded global search and a Halton sample, Ceres Levenberg-Marquardt with autodiff from "
@@ -151,7 +152,8 @@ class MultipointFit final : public engine::StageKind {
 class PredictCurves final : public engine::StageKind {
  public:
   std::string name() const override { return "calibrate.predict_curves"; }
-  int version() const override { return 1; }
+  // 2: the plastic law (unloading steps), per-case step_phase in the artifact.
+  int version() const override { return 2; }
   std::string doc() const override {
     return "Evaluates a fitted multipoint law (input `law`) on plate curves (input `curves`) with the fit's variant, "
            "Hertz switch and plate groups: per-case R2 and RMS error, and which cases the fit used (fitted) or "

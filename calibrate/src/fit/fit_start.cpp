@@ -47,9 +47,15 @@ ParameterVector ClosedFormStart(const Problem& problem, std::string& note) {
       int count = 0;
       for (int r = 0; r < c.rows(); ++r) {
         const double eps = c.loading_strain[r];
-        if (!c.used[r] || !(eps > 0.0)) continue;
+        if (!c.used[r] || c.unloading[r] || !(eps > 0.0)) continue;
         double f = c.group_force_N[r * c.num_groups() + q];
-        if (o.hertz) f -= law::HertzForce(law0.hertz_scale, c.grain, c.group_strain[r * c.num_groups() + q]);
+        if (o.variant == law::Variant::kPlastic) {
+          // The plastic contact at the initial values (its parameters are not part of the slopes).
+          f -= GroupForce(law0, o.variant, o.hertz, c, RowState(law0, c, r), r, q) -
+               GroupForce(law0, o.variant, o.hertz, c, RowState(law0, c, r), r, q, false);
+        } else if (o.hertz) {
+          f -= law::HertzForce(law0.hertz_scale, c.grain, c.group_strain[r * c.num_groups() + q]);
+        }
         samples.push_back({ci, r, q, f, c.scale[r * c.num_groups() + q], c.weight});
         if (!(f > 0.0)) continue;
         const double lx = std::log(eps), ly = std::log(f);
@@ -93,7 +99,7 @@ ParameterVector ClosedFormStart(const Problem& problem, std::string& note) {
     for (const Sample& s : samples) {
       const CaseData& c = problem.cases[s.case_index];
       const auto state = RowState(law, c, s.row);
-      const double f1 = GroupForce(law, o.variant, false, c, state, s.row, s.group);
+      const double f1 = GroupForce(law, o.variant, false, c, state, s.row, s.group, false);
       if (!std::isfinite(f1)) return std::numeric_limits<double>::infinity();
       const double w = s.weight / (s.scale * s.scale);
       sff += w * f1 * f1, sfr += w * f1 * s.multipoint_force, srr += w * s.multipoint_force * s.multipoint_force;

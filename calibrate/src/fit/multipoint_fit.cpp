@@ -129,6 +129,7 @@ void EvaluateCases(const detail::Problem& problem, const detail::ParameterVector
     }
     cr.step = c.step;
     cr.used.assign(c.used.begin(), c.used.end());
+    cr.unloading.assign(c.unloading.begin(), c.unloading.end());
     cr.loading_strain = c.loading_strain;
     cr.strain = c.group_strain;
     cr.force_data_N = c.group_force_N;
@@ -520,8 +521,8 @@ void WriteCaseResults(engine::ArtifactWriter& out, const std::vector<CaseResult>
     case_names.push_back(c.name);
     const std::string g = "cases/" + c.name + "/";
     const std::size_t rows = c.step.size(), groups = c.groups.size();
-    std::vector<std::int64_t> step(c.step.begin(), c.step.end()), used(rows), group_of_plate(kPlates, -1);
-    for (std::size_t r = 0; r < rows; ++r) used[r] = c.used[r] ? 1 : 0;
+    std::vector<std::int64_t> step(c.step.begin(), c.step.end()), used(rows), phase(rows), group_of_plate(kPlates, -1);
+    for (std::size_t r = 0; r < rows; ++r) used[r] = c.used[r] ? 1 : 0, phase[r] = c.unloading[r] ? 1 : 0;
     for (std::size_t q = 0; q < groups; ++q)
       for (int a : c.groups[q]) group_of_plate[a] = static_cast<std::int64_t>(q);
     std::vector<double> residual(c.force_data_N.size()), weighted(c.force_data_N.size());
@@ -531,6 +532,8 @@ void WriteCaseResults(engine::ArtifactWriter& out, const std::vector<CaseResult>
     }
     out.WriteInts(g + "step", step, {rows});
     out.WriteInts(g + "used", used, {rows});
+    out.WriteInts(g + "step_phase", phase, {rows});
+    out.SetAttribute(g + "step_phase", "doc", "0 loading, 1 unloading (the plastic law's unloading branch)");
     out.WriteInts(g + "group_of_plate", group_of_plate, {static_cast<std::size_t>(kPlates)});
     out.WriteDoubles(g + "loading_strain", c.loading_strain, {rows});
     out.WriteDoubles(g + "strain", c.strain, {rows, groups});

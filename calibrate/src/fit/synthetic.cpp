@@ -1,5 +1,6 @@
 #include "mpdem/calibrate/fit/synthetic.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -23,21 +24,29 @@ PlateCurves MakeSyntheticCurves(const std::string& loading_case, const Synthetic
   std::uint64_t name_hash = 1469598103934665603ULL;  // FNV-1a
   for (unsigned char ch : lc.name) name_hash = (name_hash ^ ch) * 1099511628211ULL;
   Random random(spec.seed, name_hash);
-  const int steps = spec.steps + 1;
+  const int steps = spec.steps + 1 + spec.unload_steps;
   c.distance_m.assign(steps * kPlates, std::numeric_limits<double>::quiet_NaN());
   c.force_N.assign(steps * kPlates, std::numeric_limits<double>::quiet_NaN());
   c.step_valid.assign(steps, true);
-  std::vector<double> strain;
+  if (spec.unload_steps > 0) {
+    c.step_phase.assign(steps, 0);
+    for (int s = spec.steps + 1; s < steps; ++s) c.step_phase[s] = 1;
+  }
+  std::vector<double> strain, strain_max;
   std::vector<int> plate;
   for (int a = 0; a < kPlates; ++a)
     if (lc.present[a]) plate.push_back(a);
   std::vector<double> force(plate.size());
   for (int s = 0; s < steps; ++s) {
-    const double loading = spec.max_strain * s / spec.steps;
+    const double loading = s <= spec.steps
+                               ? spec.max_strain * s / spec.steps
+                               : spec.max_strain * (1.0 - static_cast<double>(s - spec.steps) / spec.unload_steps);
     strain.clear();
     for (int a : plate) strain.push_back(loading * lc.rate[a] / max_rate);
+    if (s == 0) strain_max = strain;
+    for (std::size_t k = 0; k < strain.size(); ++k) strain_max[k] = std::max(strain_max[k], strain[k]);
     law::PlateForces(spec.law, spec.variant, grain, spec.hertz, strain.data(), static_cast<int>(strain.size()),
-                     force.data());
+                     force.data(), strain_max.data());
     std::map<double, double> shared;  // one draw per distinct rate (= plate group)
     for (std::size_t k = 0; k < plate.size(); ++k) {
       double z;

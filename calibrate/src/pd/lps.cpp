@@ -295,6 +295,7 @@ void LpsKernel::ForcePassT(const double* y, double* f, int threads) const {
   const double* x = g.position_m.data();
   const bool repulsion = material_.repulsion;
   const double cs_over_delta = c_short_ / g.horizon_m, cap = short_cap_m_;
+  const double rep_ratio = material_.bonded_repulsion_ratio;
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (int i = 0; i < g.nodes; ++i) {
     const double xi0 = y[3 * i], xi1 = y[3 * i + 1], xi2 = y[3 * i + 2];
@@ -321,7 +322,7 @@ void LpsKernel::ForcePassT(const double* y, double* f, int threads) const {
         num = tv * bracket;
       }
       if (repulsion) {
-        const double dmin = std::min(0.9 * len, cap);
+        const double dmin = std::min(rep_ratio * len, cap);
         if (r < dmin) num -= cs_over_delta * (dmin - r) * vol[j] * (kInverse ? len : 1.0);
       }
       const double s = num / (kInverse ? len * r : r);
@@ -380,6 +381,7 @@ LpsEnergies LpsKernel::Energies(std::span<const double> y_span, int threads,
   const double k = material_.bulk_modulus_Pa;
   const bool fracture = !broken_.empty(), plastic_state = plastic();
   const double cs_over_delta = c_short_ / g.horizon_m, cap = short_cap_m_;
+  const double rep_ratio = material_.bonded_repulsion_ratio;
   std::vector<double> strain(g.nodes), dissipation(g.nodes), repulsion(g.nodes);
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (int i = 0; i < g.nodes; ++i) {
@@ -399,7 +401,7 @@ LpsEnergies LpsKernel::Energies(std::span<const double> y_span, int threads,
         const double ed = r - len - th3 * len - (plastic_state ? edp_[b] : 0.0);
         dev += g.BondWeight(b) * ed * ed;
       }
-      const double dmin = std::min(0.9 * len, cap);
+      const double dmin = std::min(rep_ratio * len, cap);
       if (material_.repulsion && r < dmin) rep += g.volume_m3[j] * (dmin - r) * (dmin - r);
       if (gi > 0.0 && (!fracture || !broken_[b])) {
         double z2 = 0.0;  // |z|^2, z = Y - F_i xi
@@ -582,7 +584,7 @@ std::vector<double> LpsKernel::StiffnessBound() const {
         const double d = (g.position_m[3 * j + a] - g.position_m[3 * i + a]) / len * w * len;
         (a == 0 ? sx : a == 1 ? sy : sz) += d;
       }
-      if (material_.repulsion && 0.9 * len <= short_cap_m_) rep += cs_over_delta * g.volume_m3[j];
+      if (material_.repulsion && material_.bonded_repulsion_ratio * len <= short_cap_m_) rep += cs_over_delta * g.volume_m3[j];
       if (stabilized()) stab += 2.0 * w * stab_bound;
     }
     const double s_norm = std::sqrt(sx * sx + sy * sy + sz * sz);

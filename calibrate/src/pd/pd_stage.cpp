@@ -30,6 +30,7 @@ struct PdStageOptions {
   std::optional<double> critical_stretch;  // nullopt: no fracture
   pd::Dilatation dilatation = pd::LpsMaterial{}.dilatation;
   double stabilization = pd::LpsMaterial{}.stabilization;  // gamma of the non-affine stabilisation
+  double bonded_repulsion_ratio = pd::LpsMaterial{}.bonded_repulsion_ratio;
   std::optional<double> crush_pressure_Pa;     // nullopt: solid grain (no porous crush)
   double crush_hardening_Pa = 1e9;
   double porosity = 0.2;
@@ -81,6 +82,10 @@ const engine::ParamTable<PdStageOptions>& PdParams() {
            {.unit = "1", .minimum = 0.0, .maximum = 10.0,
             .doc = "gamma of the non-affine stabilisation, G = gamma alpha (p/mu)^2; 0 = off (the lattice "
                    "of a confined grain then fails beyond a few GPa)"})
+      .Add("bonded_repulsion_ratio", &O::bonded_repulsion_ratio,
+           {.unit = "1", .minimum = 0.1, .maximum = 1.0,
+            .doc = "a bond compressed below this fraction of its length also engages the node-node repulsion "
+                   "(EMU and LAMMPS peri use 0.9, which stiffens a confined grain by 8%)"})
       .Add("crush_pressure_Pa", &O::crush_pressure_Pa,
            {.unit = "Pa", .minimum = 0.0, .exclusive_minimum = true,
             .doc = "porous grain: pressure at which pores start to close; null = solid grain"})
@@ -142,6 +147,7 @@ PdSetup Setup(const Json& p) {
   s.material.critical_stretch = o.critical_stretch.value_or(0.0);
   s.material.dilatation = o.dilatation;
   s.material.stabilization = o.stabilization;
+  s.material.bonded_repulsion_ratio = o.bonded_repulsion_ratio;
   if (o.crush_pressure_Pa) {
     s.material.crush_pressure_Pa = *o.crush_pressure_Pa;
     s.material.crush_hardening_Pa = o.crush_hardening_Pa;
@@ -162,12 +168,15 @@ PdSetup Setup(const Json& p) {
 class PlateConfinementStage final : public engine::StageKind {
  public:
   std::string name() const override { return "pd.plate_confinement"; }
+  // 6: the contact radius follows the stretch below J^(1/3) 0.97, stabilisation gamma 0.2,
+  // bonds engage the repulsion below 0.8 of their length (the confined force is p(V) A within
+  // 10%), `bonded_repulsion_ratio`; tolerance 1e-5.
   // 5: the load steps are solved by inexact Newton-Krylov by default (`solver`; its
   // equilibrium differs from adaptive dynamic relaxation's within the tolerance), force
   // evaluations per step in the artifact.
   // 4: finite dilatation and non-affine stabilisation by default (no lattice collapse when
   // confined), the pressure cap, unloading, the porous crush; curves carry the step phase.
-  int version() const override { return 5; }
+  int version() const override { return 6; }
   std::string doc() const override {
     return "Peridynamic single grain (linear peridynamic solid with finite dilatation and non-affine "
            "stabilisation, Mitchell plasticity, optional porous crush and critical-stretch fracture) "

@@ -596,11 +596,18 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       // Line search along d from y for the zero of the slope s(alpha) = r(y + alpha d).d: a
       // first trial at alpha = 1, then secant steps through the last two points while
       // |s(alpha)| > kSlopeRatio s(0) (e.g. a plate contact switching on inside the interval),
-      // each within a factor 4 of the present alpha. Leaves y, the force and the residual at
-      // the accepted point.
+      // each within a factor 4 of the present alpha, and no node moving more than kMaxMove h
+      // (a step along a soft mode can otherwise carry the lattice into an inverted state, as in
+      // a confined plastic grain at n = 28: bond ratio -4.3 after one step). Leaves y, the force
+      // and the residual at the accepted point.
+      constexpr double kMaxMove = 0.25;
       auto line_search = [&](double s0) {
         y_base = y;
-        double alpha = 1.0, a_prev = 0.0, s_prev = s0;
+        double d_max2 = 0.0;
+        for (int i = 0; i < n; ++i)
+          d_max2 = std::max(d_max2, d[3 * i] * d[3 * i] + d[3 * i + 1] * d[3 * i + 1] + d[3 * i + 2] * d[3 * i + 2]);
+        const double alpha_max = d_max2 > 0.0 ? kMaxMove * g.spacing_m / std::sqrt(d_max2) : 1.0;
+        double alpha = std::min(1.0, alpha_max), a_prev = 0.0, s_prev = s0;
         for (int trial = 0;; ++trial) {
           for (int k = 0; k < 3 * n; ++k) y[k] = y_base[k] + alpha * d[k];
           set_masses(y, 0.0);
@@ -612,7 +619,8 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
           const double next = curvature > 0.0 ? alpha + s_alpha / curvature : (s_alpha > 0.0 ? 2.0 * alpha : 0.5 * alpha);
           a_prev = alpha;
           s_prev = s_alpha;
-          alpha = std::clamp(next, 0.25 * a_prev, 4.0 * a_prev);
+          alpha = std::min(std::clamp(next, 0.25 * a_prev, 4.0 * a_prev), alpha_max);
+          if (alpha == a_prev) return;  // at the step-length limit
         }
       };
       residual = evaluate(y, force, reaction, &force_raw);

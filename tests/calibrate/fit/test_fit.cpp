@@ -7,6 +7,7 @@
 
 #include "mpdem/calibrate/fit/multipoint_fit.h"
 #include "mpdem/calibrate/fit/synthetic.h"
+#include "mpdem/calibrate/plates.h"
 #include "mpdem/engine/error.h"
 #include "mpdem/engine/random.h"
 
@@ -21,8 +22,10 @@ std::vector<PlateCurves> Curves(const std::vector<std::string>& cases, const Syn
   return out;
 }
 
-std::array<double, 5> Truth(const SyntheticSpec& s) {
-  return {s.law.A, s.law.p, s.law.m, s.law.beta, s.law.hertz_scale};
+std::array<double, kNumParameters> Truth(const SyntheticSpec& s) {
+  const auto& l = s.law;
+  return {l.A, l.p, l.m, l.beta, l.hertz_scale, l.threshold, l.pair_beta, l.yield_ratio, l.recovery,
+          l.unloading_exponent};
 }
 
 TEST(StudentT, Quantiles) {
@@ -60,7 +63,8 @@ TEST(FitOptions, ValidationNamesTheField) {
     return "";
   };
   EXPECT_EQ(parse_error(Json{{"free", {"A", "q"}}}),
-            "free[1]: unknown parameter 'q' (expected one of A, p, m, beta, hertz_scale)");
+            "free[1]: unknown parameter 'q' (expected one of A, p, m, beta, hertz_scale, threshold, pair_beta, "
+            "yield_ratio, recovery, unloading_exponent)");
   EXPECT_EQ(parse_error(Json{{"bounds", {{"m", {0.0}}}}}), "bounds.m: expected [lower, upper], got [0.0]");
   const FitOptions parsed = FitOptions::FromParams(
       Json{{"law", "variational"}, {"free", {"A", "m"}}, {"initial", {{"p", 0.3}}}, {"bounds", {{"A", {0.01, 1.0}}}},
@@ -68,7 +72,7 @@ TEST(FitOptions, ValidationNamesTheField) {
            {"loss_scale_N", 0.5}, {"global", "crs2"}, {"global_evals", 50}, {"hertz", false},
            {"weighting", "absolute"}});
   EXPECT_EQ(parsed.variant, law::Variant::kVariational);
-  EXPECT_EQ(parsed.free, (std::array<bool, 5>{true, false, true, false, false}));
+  EXPECT_EQ(parsed.free, (std::array<bool, kNumParameters>{true, false, true, false, false}));
   EXPECT_EQ(parsed.initial[1], 0.3);
   EXPECT_EQ(parsed.initial[0], FitOptions{}.initial[0]);
   EXPECT_EQ(parsed.lower[0], 0.01);
@@ -102,7 +106,7 @@ TEST(MultipointFit, RecoversAllFiveParametersWithoutNoise) {
   SyntheticSpec spec;
   spec.law.hertz_scale = 1.3;
   FitOptions options;
-  options.free.fill(true);
+  std::fill(options.free.begin(), options.free.begin() + 5, true);  // the seed law's five
   const FitResult r = FitMultipointLaw(Curves(kSeparatingCases, spec), options);
   const auto truth = Truth(spec);
   for (int i = 0; i < 5; ++i) EXPECT_NEAR(r.value[i], truth[i], 1e-3 * truth[i]) << kParameterNames[i];
@@ -190,7 +194,9 @@ TEST(MultipointFit, TriaxialWithOnlyTheAmplitudeFreeIsIdentifiable) {
   SyntheticSpec spec;
   FitOptions options;
   options.free = {true, false, false, false, false};
-  options.initial = {0.01, spec.law.p, spec.law.m, spec.law.beta, 1.0};
+  options.initial = Truth(spec);
+  options.initial[0] = 0.01;
+  options.initial[4] = 1.0;
   const FitResult r = FitMultipointLaw(Curves({"triaxial"}, spec), options);
   EXPECT_TRUE(r.identifiable);
   EXPECT_NEAR(r.value[0], spec.law.A, 1e-6 * spec.law.A);
@@ -286,19 +292,50 @@ TEST(MultipointFit, BadInputsAreUserErrors) {
 // parameters free, Hertz on, three cases (uniaxial, triaxial, ratio:0) and five. Every
 // parameter must come back within 1% in at least 98% of the sets; a set that does not must
 // carry a warning.
-void ExpectGlobalRecovery(const std::vector<std::string>& cases) {
+// Draws kSets parameter sets within the fit's bounds (seed: A, p, m, beta, H; plastic: all
+// ten, with unloading branches in the curves), fits each from the default starts and counts
+// recoveries (every parameter within 1%); a miss must carry the "may not have found the
+// global minimum" warning.
+void ExpectGlobalRecovery(const std::vector<std::string>& cases, law::Variant variant = law::Variant::kSeed) {
   constexpr int kSets = 50;
-  Random random(20261220, cases.size());
+  const bool plastic = variant == law::Variant::kPlastic;
+  Random random(20261220 + (plastic ? 1 : 0), cases.size());
   int recovered = 0, warned_misses = 0, false_alarms = 0;
   for (int k = 0; k < kSets; ++k) {
     SyntheticSpec spec;
+    spec.variant = variant;
     spec.law.A = std::exp(random.Uniform(std::log(0.01), std::log(1.0)));
     spec.law.p = random.Uniform(0.1, 2.0);
     spec.law.m = random.Uniform(0.2, 2.5);
     spec.law.beta = random.Uniform(0.0, 0.2);
     spec.law.hertz_scale = random.Uniform(0.5, 2.0);
     FitOptions options;
-    options.free.fill(true);
+    options.variant = variant;
+    std::fill(options.free.begin(), options.free.begin() + 5, true);  // the seed law's five
+    if (plastic) {
+      spec.unload_steps = 15;
+      // tau_0 below half the smallest tau any case reaches: above it the multipoint term would
+      // act in the equal-rate case alone, where A, beta and tau_0 trade off exactly.
+      double tau_reached = 1e300;
+      for (const std::string& name : cases) {
+        const LoadingCase lc = ParseLoadingCase(engine::Json(name), "case");
+        std::vector<double> strain;
+        for (int a = 0; a < kPlates; ++a)
+          if (lc.present[a]) strain.push_back(spec.max_strain * lc.rate[a] / lc.max_rate());
+        const auto grain = law::Grain::FromElastic(spec.radius_m, spec.youngs_modulus_Pa, spec.poisson_ratio);
+        tau_reached = std::min(
+            tau_reached, law::ComputeGrainState(spec.law, grain, strain.data(), static_cast<int>(strain.size())).tau);
+      }
+      spec.law.threshold = random.Uniform(0.0, 0.5) * tau_reached;
+      spec.law.pair_beta = random.Uniform(0.0, 0.1);
+      spec.law.yield_ratio = std::exp(random.Uniform(std::log(0.03), std::log(0.2)));
+      spec.law.recovery = random.Uniform(0.05, 0.5);
+      spec.law.unloading_exponent = random.Uniform(1.0, 2.5);
+      spec.law.m = random.Uniform(1.0, 3.0);  // m >= 1 with a threshold (FitOptions::Validate)
+      options.free.fill(true);
+      options.lower[2] = 1.0;
+      options.lower[4] = 0.05;
+    }
     const FitResult r = FitMultipointLaw(Curves(cases, spec), options);
     const auto truth = Truth(spec);
     bool ok = true;
@@ -311,13 +348,14 @@ void ExpectGlobalRecovery(const std::vector<std::string>& cases) {
       continue;
     }
     warned_misses += warned;
-    std::printf("[ miss %zu cases ] set %d truth (%.4g %.4g %.4g %.4g %.4g) fit (%.4g %.4g %.4g %.4g %.4g) cost %.3g%s\n",
-                cases.size(), k, truth[0], truth[1], truth[2], truth[3], truth[4], r.value[0], r.value[1], r.value[2],
-                r.value[3], r.value[4], r.cost, warned ? " (warned)" : " (NO WARNING)");
+    std::printf("[ miss %zu cases %s ] set %d cost %.3g%s\n", cases.size(), law::ToString(variant).c_str(), k, r.cost,
+                warned ? " (warned)" : " (NO WARNING)");
+    for (int i = 0; i < kNumParameters; ++i)
+      if (options.free[i]) std::printf("    %-18s truth %.5g fit %.5g\n", kParameterNames[i], truth[i], r.value[i]);
     for (const LocalMinimum& m : r.minima) std::printf("    minimum cost %.3g from %d starts\n", m.cost, m.starts);
   }
-  std::printf("[ recovery %zu cases ] %d / %d, %d of the recovered warned that they may not be global\n", cases.size(),
-              recovered, kSets, false_alarms);
+  std::printf("[ recovery %zu cases %s ] %d / %d, %d of the recovered warned that they may not be global\n",
+              cases.size(), law::ToString(variant).c_str(), recovered, kSets, false_alarms);
   EXPECT_GE(recovered, 49) << cases.size() << " cases";
   EXPECT_EQ(warned_misses, kSets - recovered) << "every miss must say that it may not be the global minimum";
 }

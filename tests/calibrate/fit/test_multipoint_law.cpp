@@ -179,5 +179,134 @@ TEST(MultipointLaw, JetDerivativesFiniteAtFirstContact) {
   EXPECT_EQ(f[1].a, 0.0);
 }
 
+
+// ---- The threshold tau_0 and the plastic variant's pair contact (multipoint_law.h).
+
+Parameters<double> PlasticLaw() {
+  Parameters<double> law{0.5, 0.5, 1.2, 0.02, 1.1};
+  law.threshold = 0.05;
+  law.pair_beta = 0.05;
+  law.yield_ratio = 0.1;
+  law.recovery = 0.12;
+  law.unloading_exponent = 1.3;
+  return law;
+}
+
+double YieldStrain(const Parameters<double>& law) {
+  const double root = M_PI / 2.0 * law.yield_ratio / law.hertz_scale;
+  return root * root;
+}
+
+constexpr double kEStar = 5e9 / (1.0 - 0.4 * 0.4);
+constexpr double kC = kEStar * 5e-4 * 5e-4;  // E* R^2 (N)
+
+TEST(MultipointLaw, ThresholdDelaysThePressureAndKeepsTheEnergy) {
+  Parameters<double> law{0.056, 0.17, 1.33, 0.05, 1.0};
+  const auto free_state = ComputeGrainState(law, kGrain, kStrains.data(), 6);
+  EXPECT_EQ(ConfinementExcess(law, free_state.tau), free_state.tau);  // tau_0 = 0: bitwise tau
+  law.threshold = 0.5 * free_state.tau;
+  const auto s = ComputeGrainState(law, kGrain, kStrains.data(), 6);
+  EXPECT_NEAR(s.pressure, law.A * kGrain.bulk_modulus_Pa * 25e-8 * std::pow(0.5 * free_state.tau, law.m),
+              1e-12 * s.pressure);
+  const auto f = Forces(law, Variant::kVariational, false, kStrains);
+  for (int j = 0; j < 6; ++j)
+    EXPECT_NEAR(f[j], EnergyGradient(law, kStrains, j), 1e-6 * std::abs(f[0]) + 1e-12) << "contact " << j;
+  law.threshold = 1.01 * free_state.tau;  // below the threshold: no multipoint force at all
+  for (double fj : Forces(law, Variant::kSeed, false, kStrains)) EXPECT_EQ(fj, 0.0);
+  EXPECT_EQ(Energy(law, kStrains), 0.0);
+}
+
+TEST(PlasticLaw, LoadingIsHertzToYieldThenGrowsWithTheContactAreaAtTheYieldPressure) {
+  const Parameters<double> law = PlasticLaw();
+  const double s_y = YieldStrain(law);
+  for (double s : {0.1 * s_y, 0.5 * s_y, 0.999 * s_y})
+    EXPECT_NEAR(PlasticLoadingForce(law, kGrain, s), HertzForce(law.hertz_scale, kGrain, s), 1e-14 * kC) << s;
+  // At yield the Hertz peak pressure H (2/pi) E* sqrt(s) is the limiting pressure y E*.
+  EXPECT_NEAR(law.hertz_scale * 2.0 / M_PI * kEStar * std::sqrt(s_y), law.yield_ratio * kEStar, 1e-9 * kEStar);
+  // Continuous in value and slope at s_y (the Hertz slope 2 H c sqrt(s_y) is pi y c there).
+  const double h = 1e-7 * s_y;
+  const double below = (PlasticLoadingForce(law, kGrain, s_y - h) - PlasticLoadingForce(law, kGrain, s_y - 2 * h)) / h;
+  const double above = (PlasticLoadingForce(law, kGrain, s_y + 2 * h) - PlasticLoadingForce(law, kGrain, s_y + h)) / h;
+  EXPECT_NEAR(below, M_PI * law.yield_ratio * kC, 1e-5 * M_PI * law.yield_ratio * kC);
+  EXPECT_NEAR(above, M_PI * law.yield_ratio * kC, 1e-5 * M_PI * law.yield_ratio * kC);
+  // Beyond yield: linear in s with that slope (Thornton 1997).
+  const double f1 = PlasticLoadingForce(law, kGrain, 0.1), f2 = PlasticLoadingForce(law, kGrain, 0.25);
+  EXPECT_NEAR(f2 - f1, M_PI * law.yield_ratio * kC * 0.15, 1e-12 * f2);
+  EXPECT_EQ(PlasticLoadingForce(law, kGrain, 0.0), 0.0);
+  EXPECT_EQ(PlasticLoadingForce(law, kGrain, -0.01), 0.0);
+}
+
+TEST(PlasticLaw, UnloadsFromTheLargestForceToThePermanentFlattening) {
+  const Parameters<double> law = PlasticLaw();
+  const double s_y = YieldStrain(law), s_max = 0.2;
+  const double f_max = PlasticLoadingForce(law, kGrain, s_max);
+  const double elastic = s_y + law.recovery * (s_max - s_y), residual = s_max - elastic;
+  EXPECT_EQ(PlasticPairForce(law, kGrain, s_max, s_max), f_max);
+  EXPECT_NEAR(PlasticPairForce(law, kGrain, s_max - 1e-12, s_max), f_max, 1e-9 * f_max);
+  EXPECT_NEAR(PlasticPairForce(law, kGrain, residual + 0.5 * elastic, s_max), f_max * std::pow(0.5, 1.3), 1e-12 * f_max);
+  EXPECT_EQ(PlasticPairForce(law, kGrain, residual, s_max), 0.0);
+  EXPECT_EQ(PlasticPairForce(law, kGrain, 0.5 * residual, s_max), 0.0);
+  EXPECT_GT(PlasticPairForce(law, kGrain, residual + 1e-6, s_max), 0.0);
+  // Unloading is stiffer than loading: below the loading force wherever both act.
+  for (double s = residual + 0.01 * elastic; s < s_max; s += 0.05 * elastic)
+    EXPECT_LT(PlasticPairForce(law, kGrain, s, s_max), PlasticLoadingForce(law, kGrain, s)) << s;
+  // An elastic contact (s_max below yield) has no permanent flattening.
+  const double s_el = 0.5 * s_y, f_el = PlasticLoadingForce(law, kGrain, s_el);
+  EXPECT_NEAR(PlasticPairForce(law, kGrain, 0.25 * s_el, s_el), f_el * std::pow(0.25, 1.3), 1e-12 * f_el);
+  EXPECT_GT(PlasticPairForce(law, kGrain, 1e-9, s_el), 0.0);
+}
+
+TEST(PlasticLaw, PairTermSeesTheBulgedStrainAndTheContactsHistory) {
+  const Parameters<double> law = PlasticLaw();
+  const std::vector<double> strain = {0.15, 0.15, 0.03, 0.03, -0.002};
+  std::vector<double> loading(5), same(5), unloading(5);
+  PlateForces(law, Variant::kPlastic, kGrain, true, strain.data(), 5, loading.data());
+  PlateForces(law, Variant::kPlastic, kGrain, true, strain.data(), 5, same.data(), strain.data());
+  EXPECT_EQ(loading, same);  // strain_max = strain: the loading branch
+  const auto state = ComputeGrainState(law, kGrain, strain.data(), 5);
+  for (int j = 0; j < 5; ++j) {
+    const double pair = PlasticLoadingForce(law, kGrain, strain[j] + law.pair_beta * state.theta);
+    EXPECT_NEAR(loading[j], ContactForce(law, Variant::kPlastic, state, strain[j]) + pair, 1e-12 * loading[0]) << j;
+  }
+  EXPECT_GT(loading[4], 0.0);  // a plate not yet touched, reached by the bulge b theta
+  // After a larger squeeze the same strains are on the unloading branch: less force.
+  const std::vector<double> strain_max = {0.2, 0.2, 0.04, 0.04, 0.0};
+  PlateForces(law, Variant::kPlastic, kGrain, true, strain.data(), 5, unloading.data(), strain_max.data());
+  for (int j = 0; j < 4; ++j) EXPECT_LT(unloading[j], loading[j]) << j;
+}
+
+// d F_j / d (all ten parameters) by autodiff equals central differences, for contacts on the
+// loading and on the unloading branch, above the threshold.
+TEST(PlasticLaw, AutodiffParameterJacobianEqualsFiniteDifferences) {
+  using Jet10 = ceres::Jet<double, 10>;
+  const Parameters<double> base = PlasticLaw();
+  const std::array<double, 10> x = {base.A, base.p, base.m, base.beta, base.hertz_scale, base.threshold,
+                                     base.pair_beta, base.yield_ratio, base.recovery, base.unloading_exponent};
+  auto make = [](const auto& v, auto tag) {
+    using T = decltype(tag);
+    return Parameters<T>{v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9]};
+  };
+  std::array<Jet10, 10> xj;
+  for (int i = 0; i < 10; ++i) xj[i] = Jet10(x[i], i);
+  const auto jet = make(xj, Jet10());
+  const std::vector<double> strain = {0.17, 0.17, 0.06, 0.06, 0.011};
+  const std::vector<double> strain_max = {0.2, 0.2, 0.06, 0.07, 0.011};
+  std::vector<Jet10> f(5);
+  PlateForces(jet, Variant::kPlastic, kGrain, true, strain.data(), 5, f.data(), strain_max.data());
+  for (int i = 0; i < 10; ++i) {
+    const double h = 1e-6 * std::max(std::abs(x[i]), 0.01);
+    std::array<double, 10> plus = x, minus = x;
+    plus[i] += h;
+    minus[i] -= h;
+    std::vector<double> fp(5), fm(5);
+    PlateForces(make(plus, 0.0), Variant::kPlastic, kGrain, true, strain.data(), 5, fp.data(), strain_max.data());
+    PlateForces(make(minus, 0.0), Variant::kPlastic, kGrain, true, strain.data(), 5, fm.data(), strain_max.data());
+    for (int j = 0; j < 5; ++j) {
+      const double fd = (fp[j] - fm[j]) / (2 * h);
+      EXPECT_NEAR(f[j].v[i], fd, 1e-6 * (std::abs(fd) + std::abs(f[0].a))) << "contact " << j << ", parameter " << i;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace mpdem::law

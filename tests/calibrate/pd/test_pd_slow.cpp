@@ -11,6 +11,7 @@
 //   MPDEM_PD_THREADS=1                     threads per run (default 2)
 // and, for the two PdHighStrain tests, model variants:
 //   MPDEM_PD_STABILIZATION=0.1             gamma of the non-affine stabilisation
+//   MPDEM_PD_BONDED_REPULSION=0.8          bonded_repulsion_ratio
 //   MPDEM_PD_CONTACT_ONSET=0.97            contact radius follows the stretch, with this onset
 //   MPDEM_PD_CONTACT_FIXED=1               fixed contact radius
 #include <gtest/gtest.h>
@@ -31,6 +32,7 @@ constexpr double kE = 5e9, kNu = 0.4;
 // The model variants of the environment (above) on top of the defaults.
 void ApplyModelEnv(LpsMaterial& m, PlateRunOptions& o) {
   if (const char* env = std::getenv("MPDEM_PD_STABILIZATION")) m.stabilization = std::atof(env);
+  if (const char* env = std::getenv("MPDEM_PD_BONDED_REPULSION")) m.bonded_repulsion_ratio = std::atof(env);
   if (const char* env = std::getenv("MPDEM_PD_CONTACT_ONSET")) {
     o.contact_radius_follows_stretch = true;
     o.contact_radius_stretch_onset = std::atof(env);

@@ -64,7 +64,13 @@ TEST(PdStage, DefaultsMatchTheIssue) {
   EXPECT_EQ(p["case"], "triaxial");
   EXPECT_EQ(p["max_strain"], 0.3);
   EXPECT_EQ(p["steps"], 40);
-  EXPECT_EQ(p["tolerance"], 1e-4);
+  // 1e-5: at 1e-4 a confined plastic grain's plate forces depend on the solver by 1.1%.
+  EXPECT_EQ(p["tolerance"], 1e-5);
+  // The confined force is p(V) A within 10% with these (data/pd/README.md).
+  EXPECT_EQ(p["stabilization"], 0.2);
+  EXPECT_EQ(p["bonded_repulsion_ratio"], 0.8);
+  EXPECT_EQ(p["contact_radius_follows_stretch"], true);
+  EXPECT_EQ(p["contact_radius_stretch_onset"], 0.97);
   EXPECT_FALSE(kind.Check(p).has_value());
 }
 

@@ -189,7 +189,9 @@ TEST(PlateConfinement, ContactRadiusFollowingTheStretchKeepsTheEnergyBalance) {
   const Grain g = SmallGrain(NodeSet::kShells, 10);
   auto fixed = Options("triaxial", 0.15, 12), follows = fixed;
   fixed.pressure_cap_Pa = follows.pressure_cap_Pa = 1e15;
+  fixed.contact_radius_follows_stretch = false;
   follows.contact_radius_follows_stretch = true;
+  follows.contact_radius_stretch_onset = 1.0;
   const auto a = RunPlateConfinement(g, Material(), fixed);
   const auto b = RunPlateConfinement(g, Material(), follows);
   ASSERT_EQ(LastValid(b), b.steps - 1);
@@ -210,6 +212,7 @@ TEST(PlateConfinement, ContactRadiusFollowingTheStretchKeepsTheEnergyBalance) {
 TEST(PlateConfinement, ContactRadiusOnsetLeavesTheFirstContactAlone) {
   const Grain g = SmallGrain(NodeSet::kShells, 10);
   auto fixed = Options("uniaxial", 0.04, 8), onset = fixed;
+  fixed.contact_radius_follows_stretch = false;
   onset.contact_radius_follows_stretch = true;
   onset.contact_radius_stretch_onset = 0.97;
   const auto a = RunPlateConfinement(g, Material(), fixed);
@@ -225,6 +228,7 @@ TEST(PlateConfinement, ContactRadiusOnsetLeavesTheFirstContactAlone) {
   }
   auto tri_fixed = Options("triaxial", 0.15, 12), tri = tri_fixed;
   tri_fixed.pressure_cap_Pa = tri.pressure_cap_Pa = 1e15;
+  tri_fixed.contact_radius_follows_stretch = false;
   tri.contact_radius_follows_stretch = true;
   tri.contact_radius_stretch_onset = 0.97;
   const auto c = RunPlateConfinement(g, Material(), tri_fixed);

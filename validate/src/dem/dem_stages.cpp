@@ -40,10 +40,12 @@ std::optional<std::string> CheckLawObject(const Json& object) {
     if (k == "variant") {
       if (!it->is_string() || !law::VariantFromString(it->get<std::string>()))
         return "law_parameters.variant: must be \"seed\" or \"variational\"";
-    } else if (k == "A" || k == "p" || k == "m" || k == "beta" || k == "hertz_scale") {
+      if (*law::VariantFromString(it->get<std::string>()) == law::Variant::kPlastic)
+        return "law_parameters.variant: plastic is a law of the fit; the DEM runs seed and variational";
+    } else if (k == "A" || k == "p" || k == "m" || k == "beta" || k == "hertz_scale" || k == "threshold") {
       if (!it->is_number()) return "law_parameters." + k + ": must be a number";
     } else {
-      return "law_parameters." + k + ": unknown key (expected variant, A, p, m, beta, hertz_scale)";
+      return "law_parameters." + k + ": unknown key (expected variant, A, p, m, beta, hertz_scale, threshold)";
     }
   }
   for (const char* k : {"A", "p", "m", "beta"})
@@ -504,6 +506,8 @@ dem::LawSetup LawFromObject(const Json& object, const std::string& where) {
   law.parameters.m = object["m"].get<double>();
   law.parameters.beta = object["beta"].get<double>();
   law.parameters.hertz_scale = object.value("hertz_scale", 1.0);
+  law.parameters.threshold = object.value("threshold", 0.0);
+  if (!(law.parameters.threshold >= 0.0)) throw UserError(where + ": law_parameters.threshold must be >= 0");
   return law;
 }
 
@@ -527,11 +531,18 @@ dem::LawSetup LawFromFitSummary(const Json& summary, const std::string& where) {
   law.parameters.m = value("m", 0, true);
   law.parameters.beta = value("beta", 0, true);
   law.parameters.hertz_scale = value("hertz_scale", 1.0, false);
+  law.parameters.threshold = value("threshold", 0.0, false);
   if (summary.contains("law")) {
     if (!summary["law"].is_string() || !law::VariantFromString(summary["law"].get<std::string>()))
-      throw TaskError(where + ": summary.law must be \"seed\" or \"variational\"");
+      throw TaskError(where + ": summary.law must be \"seed\", \"variational\" or \"plastic\"");
     law.variant = *law::VariantFromString(summary["law"].get<std::string>());
   }
+  // The plastic law's pair contact unloads from each contact's own largest bulged strain; the
+  // kernel's contact memory holds one strain per pair and unloads by unloading_stiffness_ratio.
+  if (law.variant == law::Variant::kPlastic)
+    throw UserError(where + ": the fit's law is plastic, which the DEM does not run (it runs seed and "
+                    "variational); fit the DEM's law with law seed or variational");
+  if (!(law.parameters.threshold >= 0.0)) throw TaskError(where + ": summary.parameters.threshold must be >= 0");
   if (!(law.parameters.A > 0 && law.parameters.p > 0 && law.parameters.m >= 0 && law.parameters.beta >= 0))
     throw TaskError(where + ": fitted parameters out of range (A > 0, p > 0, m >= 0, beta >= 0)");
   return law;

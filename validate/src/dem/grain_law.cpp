@@ -23,7 +23,7 @@ __attribute__((always_inline)) inline void LawBody(const LawLanesInput& in,
   const int rows = in.rows;
   const double* strain = in.strain;
   double *eta = out.eta, *eta_p = out.eta_p, *force = out.force;
-  double theta[kL], tau[kL], sum_eta_p[kL], pressure[kL], tau_pow_m[kL];
+  double theta[kL], tau[kL], sum_eta_p[kL], pressure[kL], excess_pow_m[kL];
 #pragma omp simd
   for (int q = 0; q < kL; ++q) theta[q] = 0.0;
   // theta = sum of the compressive strains, row by row (each lane its contacts in order).
@@ -46,12 +46,12 @@ __attribute__((always_inline)) inline void LawBody(const LawLanesInput& in,
     for (int q = 0; q < kL; ++q)
       law::AddShapeTerm(tau[q], sum_eta_p[q], eta[j * kL + q], eta_p[j * kL + q]);
 #pragma omp simd
-  for (int q = 0; q < kL; ++q) tau_pow_m[q] = tau[q];
-  VectorPow{}(tau_pow_m, kL, lp.m);
+  for (int q = 0; q < kL; ++q) excess_pow_m[q] = law::ConfinementExcess(lp, tau[q]);
+  VectorPow{}(excess_pow_m, kL, lp.m);
 #pragma omp simd
   for (int q = 0; q < kL; ++q) {
     const law::Grain grain{radius[q], bulk, youngs, poisson};
-    pressure[q] = law::GrainPressure(lp, grain, tau[q], tau_pow_m[q]);
+    pressure[q] = law::GrainPressure(lp, grain, tau[q], excess_pow_m[q]);
   }
   // The variant as a constant in each loop, so that its test folds away.
   auto forces = [&](law::Variant variant) {

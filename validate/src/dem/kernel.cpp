@@ -635,7 +635,7 @@ double System::Pass3(int threads, double dt_s, bool integrate,
       // the benchmark is a contact). pair_forces.cpp sums in 256-bit lanes where it can.
       detail::PairSums(slots, torque_x, torque_y, torque_z, upper_offsets, upper_pair,
                        pair_offsets, i_begin, i_end, sums.data());
-      // Walls: a mirror grain pushing with F_ai + Hertz (docs/design.md §4.5). A wall out of
+      // Walls: a mirror grain pushing with F_ai + Hertz (docs/design.md §4.6). A wall out of
       // reach (eps <= 0 and eps + beta theta <= 0, so eps_eff <= eps gives no force either)
       // only clears its spring. Most grains are far from every wall: the shortcut (no sqrt,
       // no division; grain_update.h) takes the same decision whenever the surface is beyond

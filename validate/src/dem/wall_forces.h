@@ -1,6 +1,6 @@
 // Pass 3 of the DEM kernel: the grain-wall contacts of a block of grains, evaluated together.
 //
-// A wall acts as a mirror grain (docs/design.md §4.5): the law's F_ai at the contact's effective
+// A wall acts as a mirror grain (docs/design.md §4.6): the law's F_ai at the contact's effective
 // strain plus Hertz, normal damping and friction (Coulomb spring with history, or drag), the
 // same model as the pair forces (dem.h; stiffness and spring from contact_model.h). The
 // contacts' eta go into one VectorPow batch (the first loop is vectorised); the force loop is

@@ -95,6 +95,14 @@ FitInput ReadFit(const engine::InputArtifact& in) {
       throw TaskError(where + ": " + g +
                       "loading_strain/used must be [rows] and group_of_plate [12]");
     for (std::int64_t u : used) c.used.push_back(u != 0);
+    // step_phase: fits since the plastic law; older artifacts are all loading.
+    if (r.Has(g + "step_phase")) {
+      const std::vector<std::int64_t> phase = r.ReadInts(g + "step_phase");
+      if (phase.size() != c.rows) throw TaskError(where + ": " + g + "step_phase must be [rows]");
+      for (std::int64_t p : phase) c.unloading.push_back(p == 1);
+    } else {
+      c.unloading.assign(c.rows, false);
+    }
     c.group_plates.assign(c.groups, {});
     for (int a = 0; a < calibrate::kPlates; ++a) {
       const std::int64_t q = group_of_plate[a];

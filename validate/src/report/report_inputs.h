@@ -35,6 +35,7 @@ struct FitCase {
   std::size_t rows = 0, groups = 0;
   std::vector<std::vector<int>> group_plates;  // plate indices of each group
   std::vector<bool> used;                      // [rows] in the strain window
+  std::vector<bool> unloading;                 // [rows] on the unloading branch
   std::vector<double> loading_strain;          // [rows]
   std::vector<double> strain;                  // [rows x groups]
   std::vector<double> force_data_N;            // [rows x groups]

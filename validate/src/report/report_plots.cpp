@@ -87,17 +87,22 @@ void FitPlots(const FitInput& fit, std::size_t index, bool several, const Gnuplo
   for (std::size_t k = 0; k < fit.cases.size(); ++k) {
     const FitCase& c = fit.cases[k];
     std::ostringstream data;
-    data << "# loading_strain, then per plate group: F_PD used, F_PD unused, F_law, residual used, "
-            "residual unused\n";
-    bool any_unused = false;
+    data << "# loading_strain, then per plate group: F_PD used, F_PD unused, F_law loading, residual "
+            "used, residual unused, F_law unloading\n";
+    bool any_unused = false, any_unloading = false;
     for (std::size_t r = 0; r < c.rows; ++r) {
       data << Num(c.loading_strain[r]);
+      // The unloading line starts at the last loading row (the peak), so the two lines meet.
+      const bool unloading = c.unloading[r];
+      const bool peak = !unloading && r + 1 < c.rows && c.unloading[r + 1];
+      any_unloading = any_unloading || unloading;
       for (std::size_t g = 0; g < c.groups; ++g) {
         const double fd = c.force_data_N[r * c.groups + g], fm = c.force_model_N[r * c.groups + g];
         const bool used = c.used[r];
         any_unused = any_unused || !used;
-        data << ' ' << (used ? Num(fd) : "NaN") << ' ' << (used ? "NaN" : Num(fd)) << ' ' << Num(fm)
-             << ' ' << (used ? Num(fm - fd) : "NaN") << ' ' << (used ? "NaN" : Num(fm - fd));
+        data << ' ' << (used ? Num(fd) : "NaN") << ' ' << (used ? "NaN" : Num(fd)) << ' '
+             << (unloading ? "NaN" : Num(fm)) << ' ' << (used ? Num(fm - fd) : "NaN") << ' '
+             << (used ? "NaN" : Num(fm - fd)) << ' ' << (unloading || peak ? Num(fm) : "NaN");
       }
       data << '\n';
     }
@@ -114,12 +119,15 @@ void FitPlots(const FitInput& fit, std::size_t index, bool several, const Gnuplo
              << " noenhanced\nplot 0 with lines lc rgb 'gray50' notitle";
     for (std::size_t g = 0; g < c.groups; ++g) {
       const std::string name = GroupName(c.group_plates[g]);
-      const std::size_t col = 2 + 5 * g;
+      const std::size_t col = 2 + 6 * g;
       const int lc = static_cast<int>(g) + 1;
       force << (g ? ", " : "") << f << " using 1:" << col + 2 << " with lines lw 2 lc " << lc
             << " title " << Q(name + ": law") << " noenhanced, " << f << " using 1:" << col
             << " with points pt 7 ps 0.8 lc " << lc << " title " << Q(name + ": PD")
             << " noenhanced";
+      if (any_unloading)
+        force << ", " << f << " using 1:" << col + 5 << " with lines lw 2 dt 2 lc " << lc << " title "
+              << Q(name + ": law, unloading") << " noenhanced";
       residual << ", " << f << " using 1:" << col + 3 << " with points pt 7 ps 0.8 lc " << lc
                << " title " << Q(name) << " noenhanced";
       if (any_unused) {
@@ -146,7 +154,8 @@ void FitPlots(const FitInput& fit, std::size_t index, bool several, const Gnuplo
       {1, "contact_force" + suffix, "Contact force vs plate position [" + who + "]",
        "Force on each plate group vs the strain of the fastest plate, for every loading case: "
        "PD plate forces (points; open points lie outside the fit's strain window) and the "
-       "fitted multipoint law (lines); cases the fit held out (weight 0) say so in their title, "
+       "fitted multipoint law (lines; dashed: its unloading branch, for a law fitted to unloading "
+       "steps); cases the fit held out (weight 0) say so in their title, "
        "their line is a prediction. Plates with equal histories are averaged, as in the fit."});
   Render(gp, "fit_residuals" + suffix, residual.str(), size, files);
   drawn->plots.push_back(

@@ -8,14 +8,23 @@
 //   theta   = sum_j xi_j                   dilatation-like variable
 //   eta_j   = max(0, eps_j + beta*theta)   effective strain (bulging: eta > 0 possible at eps < 0)
 //   tau     = sum_j eta_j^(p+1)
-//   F_j     = A k R^2 tau^m eta_j^p                                   (variant "seed")
-//   F_j     = A k R^2 tau^m [eta_j^p + beta H(eps_j) sum_l eta_l^p]  (variant "variational")
+//   P       = A k R^2 max(0, tau - tau_0)^m   grain pressure factor (tau_0 = threshold, 0 by default)
+//   F_j     = P eta_j^p                                   (variants "seed" and "plastic")
+//   F_j     = P [eta_j^p + beta H(eps_j) sum_l eta_l^p]   (variant "variational")
 // The variational force is exactly dE_i/du_j of the grain energy
-//   E_i = A k R^3 tau^(m+1) / ((m+1)(p+1));
+//   E_i = A k R^3 max(0, tau - tau_0)^(m+1) / ((m+1)(p+1));
 // the seed force equals it when beta = 0.
 // F_j is the plate-equivalent force: what a rigid plate at the same overlap feels.
-// Hertz pair term: F^H = H (4/3) E/(1-nu^2) R^2 eps^(3/2) for eps > 0, the same expression for
-// grain-grain and grain-plate contact of identical spheres.
+// Pair term, added to F_j:
+//   seed, variational: Hertz, F^H = H (4/3) E/(1-nu^2) R^2 eps^(3/2) for eps > 0, the same
+//     expression for grain-grain and grain-plate contact of identical spheres;
+//   plastic: an elastic-plastic contact with memory (PlasticPairForce below) at the bulged
+//     pair strain s_j = eps_j + b theta: Hertz up to the yield strain, then the force grows
+//     with the contact area (Thornton, J. Appl. Mech. 64:383, 1997); from the largest s_j the
+//     contact has seen it unloads along a stiffer power law to a permanent flattening
+//     (Oliver & Pharr, J. Mater. Res. 7:1564, 1992).
+// The plastic variant's multipoint term carries the confined regime: the threshold tau_0
+// keeps it off until the contacts of a grain together press it into its cell.
 #pragma once
 
 #include <cmath>
@@ -25,12 +34,19 @@
 
 namespace mpdem::law {
 
-enum class Variant { kSeed, kVariational };
+enum class Variant { kSeed, kVariational, kPlastic };
 
-inline std::string ToString(Variant v) { return v == Variant::kSeed ? "seed" : "variational"; }
+inline std::string ToString(Variant v) {
+  switch (v) {
+    case Variant::kSeed: return "seed";
+    case Variant::kVariational: return "variational";
+    case Variant::kPlastic: return "plastic";
+  }
+  return "seed";
+}
 inline std::optional<Variant> VariantFromString(const std::string& s) {
-  if (s == "seed") return Variant::kSeed;
-  if (s == "variational") return Variant::kVariational;
+  for (Variant v : {Variant::kSeed, Variant::kVariational, Variant::kPlastic})
+    if (s == ToString(v)) return v;
   return std::nullopt;
 }
 
@@ -42,6 +58,12 @@ struct Parameters {
   T m;            // pressure exponent
   T beta;         // bulging coefficient ("like a Poisson ratio")
   T hertz_scale;  // H, multiplies the Hertz pair term (1 by default)
+  T threshold = T(0);  // tau_0: the pressure factor acts on tau - tau_0
+  // The plastic variant's pair term (PlasticPairForce); unused by seed and variational.
+  T pair_beta = T(0);            // b: the pair term sees the bulged strain eps + b theta
+  T yield_ratio = T(0.1);        // p_y / E*: limiting contact pressure over the contact modulus
+  T recovery = T(0.1);           // lambda: elastic share of the strain beyond yield (unloading)
+  T unloading_exponent = T(1.5); // q: F = F_max ((s - s_r) / (s_max - s_r))^q on unloading
 };
 
 // Grain material and size (SI). Never differentiated.
@@ -164,11 +186,20 @@ inline GrainState<T> ComputeGrainShape(const Parameters<T>& law, const S* strain
   return ShapeSums(law, strain, n, theta, eta_p);
 }
 
-// The pressure factor A k R^2 tau^m (N) from tau and tau^m; 0 without compression.
+// tau - tau_0 where positive, else 0: the base of the pressure factor's power (tau itself when
+// tau_0 = 0, bitwise).
 template <typename T>
-inline T GrainPressure(const Parameters<T>& law, const Grain& grain, const T& tau, const T& tau_pow_m) {
+inline T ConfinementExcess(const Parameters<T>& law, const T& tau) {
+  const T excess = tau - law.threshold;
+  return excess > T(0) ? excess : T(0);
+}
+
+// The pressure factor A k R^2 (tau - tau_0)^m (N) from tau and excess_pow_m =
+// ConfinementExcess^m; 0 below the threshold (and without compression).
+template <typename T>
+inline T GrainPressure(const Parameters<T>& law, const Grain& grain, const T& tau, const T& excess_pow_m) {
   const T kR2 = T(grain.bulk_modulus_Pa * grain.radius_m * grain.radius_m);
-  return tau > T(0) ? law.A * kR2 * tau_pow_m : T(0);
+  return tau > law.threshold && tau > T(0) ? law.A * kR2 * excess_pow_m : T(0);
 }
 
 // Pass 1: theta, tau, sum eta^p and the pressure factor from the contact strains of a grain
@@ -178,9 +209,9 @@ inline GrainState<T> ComputeGrainState(const Parameters<T>& law, const Grain& gr
                                        const S* strain, int n, T* eta_p_out,
                                        const PowBatch& pow_batch) {
   GrainState<T> state = ComputeGrainShape(law, strain, n, eta_p_out, pow_batch);
-  T tau_pow_m = state.tau;
-  pow_batch(&tau_pow_m, 1, law.m);
-  state.pressure = GrainPressure(law, grain, state.tau, tau_pow_m);
+  T excess_pow_m = ConfinementExcess(law, state.tau);
+  pow_batch(&excess_pow_m, 1, law.m);
+  state.pressure = GrainPressure(law, grain, state.tau, excess_pow_m);
   return state;
 }
 
@@ -236,26 +267,88 @@ inline T HertzEnergy(const T& hertz_scale, const Grain& grain, const S& strain) 
   return hertz_scale * T(8.0 / 15.0 * e_star * R * R * R) * eps * eps * sqrt(eps);
 }
 
-// Multipoint grain energy E_i = A k R^3 tau^(m+1) / ((m+1)(p+1)) (J), without Hertz.
+// Multipoint grain energy E_i = A k R^3 (tau - tau_0)^(m+1) / ((m+1)(p+1)) (J), without the
+// pair term.
 template <typename T, typename S>
 inline T GrainEnergy(const Parameters<T>& law, const Grain& grain, const S* strain, int n) {
   using std::pow;
   const GrainState<T> state = ComputeGrainState(law, grain, strain, n);
-  if (!(state.tau > T(0))) return T(0);
+  const T excess = ConfinementExcess(law, state.tau);
+  if (!(excess > T(0))) return T(0);
   const double R = grain.radius_m;
-  return law.A * T(grain.bulk_modulus_Pa * R * R * R) * pow(state.tau, law.m + T(1)) /
+  return law.A * T(grain.bulk_modulus_Pa * R * R * R) * pow(excess, law.m + T(1)) /
          ((law.m + T(1)) * (law.p + T(1)));
 }
 
+// The plastic variant's pair term (N) at pair strain s (= eps + b theta) for a contact whose
+// largest pair strain so far is s_max (>= s; s_max = s on the loading branch). With the
+// contact modulus E* = E/(1-nu^2) and c = E* R^2:
+//   loading (Thornton 1997): F = H (4/3) c s^(3/2) up to the yield strain
+//     s_y = (pi y / (2H))^2, where the Hertz peak pressure H (2/pi) E* sqrt(s) reaches
+//     p_y = y E*; beyond it the contact area grows at the limiting pressure,
+//     F = F_y + pi y c (s - s_y);
+//   unloading (Oliver & Pharr 1992): the elastic part s_e = min(s_max, s_y) + lambda
+//     max(0, s_max - s_y) recovers, F = F(s_max) ((s - s_r)/s_e)^q with s_r = s_max - s_e the
+//     permanent flattening; zero below s_r.
+template <typename T>
+inline T PlasticLoadingForce(const Parameters<T>& law, const Grain& grain, const T& s) {
+  using std::sqrt;
+  if (!(s > T(0))) return T(0);
+  const double e_star = grain.youngs_modulus_Pa / (1.0 - grain.poisson_ratio * grain.poisson_ratio);
+  const T c = T(e_star * grain.radius_m * grain.radius_m);
+  const T root_y = T(M_PI / 2.0) * law.yield_ratio / law.hertz_scale;  // sqrt(s_y)
+  const T s_y = root_y * root_y;
+  if (!(s > s_y)) return law.hertz_scale * T(4.0 / 3.0) * c * s * sqrt(s);
+  return law.hertz_scale * T(4.0 / 3.0) * c * s_y * root_y + T(M_PI) * law.yield_ratio * c * (s - s_y);
+}
+
+template <typename T>
+inline T PlasticPairForce(const Parameters<T>& law, const Grain& grain, const T& s, const T& s_max) {
+  using std::pow;
+  if (!(s < s_max)) return PlasticLoadingForce(law, grain, s);
+  const T root_y = T(M_PI / 2.0) * law.yield_ratio / law.hertz_scale;
+  const T s_y = root_y * root_y;
+  const T elastic = s_max > s_y ? s_y + law.recovery * (s_max - s_y) : s_max;
+  const T residual = s_max - elastic;
+  if (!(s > residual) || !(elastic > T(0))) return T(0);
+  return PlasticLoadingForce(law, grain, s_max) * pow((s - residual) / elastic, law.unloading_exponent);
+}
+
+// The pair term of any variant at contact strain eps (N): Hertz for seed and variational (when
+// with_hertz), the plastic contact at s = eps + b theta with s_max = max(s, eps_max + b theta_max)
+// for plastic (eps_max the contact's largest strain so far, theta_max the sum of the grain's
+// eps_max: the bulged strain at the grain's most compressed state).
+template <typename T, typename S>
+inline T PairForce(const Parameters<T>& law, Variant variant, const Grain& grain, bool with_hertz,
+                   const S& strain, const T& theta, const S& strain_max, const T& theta_max) {
+  if (variant != Variant::kPlastic) return with_hertz ? HertzForce(law.hertz_scale, grain, strain) : T(0);
+  const T s = T(strain) + law.pair_beta * theta;
+  const T s_hist = T(strain_max) + law.pair_beta * theta_max;
+  return PlasticPairForce(law, grain, s, s_hist > s ? s_hist : s);
+}
+
+// The sum of the compressive parts of the contacts' largest strains (theta at the grain's most
+// compressed state, for PairForce's history); theta itself when strain_max is null (loading).
+template <typename T, typename S>
+inline T ThetaMax(const S* strain, const S* strain_max, int n) {
+  T theta = T(0);
+  for (int j = 0; j < n; ++j) theta += CompressiveStrain<T>(strain_max ? strain_max[j] : strain[j]);
+  return theta;
+}
+
 // Convenience for a grain between plates (the calibration): plate-equivalent force at every
-// contact (multipoint + optional Hertz). force[j] receives F_j.
+// contact (multipoint + pair term). force[j] receives F_j. strain_max: the contacts' largest
+// strains so far (null: every contact on its loading branch, strain_max = strain).
 template <typename T, typename S>
 inline GrainState<T> PlateForces(const Parameters<T>& law, Variant variant, const Grain& grain,
-                                 bool with_hertz, const S* strain, int n, T* force) {
+                                 bool with_hertz, const S* strain, int n, T* force,
+                                 const S* strain_max = nullptr) {
   const GrainState<T> state = ComputeGrainState(law, grain, strain, n);
+  const T theta_max = ThetaMax<T>(strain, strain_max, n);
   for (int j = 0; j < n; ++j) {
-    force[j] = ContactForce(law, variant, state, strain[j]);
-    if (with_hertz) force[j] += HertzForce(law.hertz_scale, grain, strain[j]);
+    force[j] = ContactForce(law, variant, state, strain[j]) +
+               PairForce(law, variant, grain, with_hertz, strain[j], state.theta,
+                         strain_max ? strain_max[j] : strain[j], theta_max);
   }
   return state;
 }

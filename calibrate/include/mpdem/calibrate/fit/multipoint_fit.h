@@ -39,9 +39,14 @@ class ParamTable;
 namespace mpdem::calibrate::fit {
 
 // The parameter vector of the fit, in this order everywhere (summary, artifact, covariance).
-inline constexpr int kNumParameters = 5;
+// The first five and `threshold` belong to every variant; the last four to the plastic
+// variant's pair term only (multipoint_law.h).
+inline constexpr int kNumParameters = 10;
 inline constexpr std::array<const char*, kNumParameters> kParameterNames = {
-    "A", "p", "m", "beta", "hertz_scale"};
+    "A", "p", "m", "beta", "hertz_scale", "threshold", "pair_beta", "yield_ratio", "recovery",
+    "unloading_exponent"};
+inline constexpr int kFirstPlasticParameter = 6;  // pair_beta .. unloading_exponent
+inline constexpr int kRecovery = 8, kUnloadingExponent = 9;  // need unloading steps
 std::optional<int> ParameterIndex(const std::string& name);
 
 enum class Loss { kNone, kHuber, kSoftL1, kCauchy };
@@ -62,10 +67,10 @@ std::optional<Weighting> WeightingFromString(const std::string& s);
 
 struct FitOptions {
   law::Variant variant = law::Variant::kSeed;
-  std::array<bool, kNumParameters> free = {true, true, true, true, false};
-  std::array<double, kNumParameters> initial = {0.05, 0.2, 1.3, 0.01, 1.0};
-  std::array<double, kNumParameters> lower = {1e-6, 0.01, 0.0, 0.0, 0.0};
-  std::array<double, kNumParameters> upper = {100.0, 5.0, 5.0, 1.0, 10.0};
+  std::array<bool, kNumParameters> free = {true, true, true, true, false, false, false, false, false, false};
+  std::array<double, kNumParameters> initial = {0.05, 0.2, 1.3, 0.01, 1.0, 0.0, 0.0, 0.1, 0.1, 1.5};
+  std::array<double, kNumParameters> lower = {1e-6, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, 0.0, 0.5};
+  std::array<double, kNumParameters> upper = {100.0, 5.0, 5.0, 1.0, 10.0, 5.0, 1.0, 2.0, 1.0, 5.0};
   double strain_min = 0.0;  // loading-strain window of the steps used
   double strain_max = 1.0;
   std::vector<std::pair<std::string, double>> case_weights;  // missing cases: weight 1
@@ -102,6 +107,7 @@ struct CaseResult {
   std::vector<std::vector<int>> groups;  // plate indices of each group
   std::vector<int> step;                 // step index in the curve artifact, valid steps only
   std::vector<bool> used;                // in the strain window
+  std::vector<bool> unloading;           // on the unloading branch (plastic law only)
   std::vector<double> loading_strain;    // [rows]
   std::vector<double> strain;            // [rows x groups] group-mean strain
   std::vector<double> force_data_N;      // [rows x groups] group-mean force

@@ -20,7 +20,10 @@ struct SyntheticSpec {
   double youngs_modulus_Pa = 5e9;  // MCC grain (Zunker et al., Powder Technol. 2025)
   double poisson_ratio = 0.4;
   int steps = 30;           // steps after first contact (step 0 is first contact, F = 0)
-  double max_strain = 0.3;  // loading strain of the last step
+  double max_strain = 0.3;  // loading strain of the last loading step
+  // Unloading steps after the loading (step_phase 1): the plates retract at their loading
+  // rates back to their first-contact position; the law sees each contact's largest strain.
+  int unload_steps = 0;
   // Gaussian noise, standard deviation relative_noise * |F| per plate force.
   double relative_noise = 0.0;
   // true: one draw per (step, plate group) shared by the plates of the group, as in PD data

@@ -63,8 +63,8 @@
 // are closed at theta^p = 3 ((1 - phi)^(1/3) - 1) (phi the porosity); then the node is solid.
 // A volumetric cap model in the spirit of the P-alpha crush (Herrmann, J. Appl. Phys. 40:2490,
 // 1969) and of the cap of Drucker-Prager/Cap models of powders; committed with e^dp.
-// Repulsion (EMU / LAMMPS peri): pairs closer than d_ij = min(0.9|xi0|, 1.35 h), bonded or not,
-// push apart with force density c_S (d_ij - r)/delta V_j, c_S = 270 k/(pi delta^4).
+// Repulsion (EMU / LAMMPS peri): pairs closer than d_ij = min(rho_b |xi0|, 1.35 h), bonded or
+// not (rho_b = bonded_repulsion_ratio, 0.9 in EMU; non-bonded pairs use 1.35 h), push apart with force density c_S (d_ij - r)/delta V_j, c_S = 270 k/(pi delta^4).
 #pragma once
 
 #include <cstdint>
@@ -87,11 +87,17 @@ struct LpsMaterial {
   double yield_stress_Pa = 0.0;   // 0: elastic
   double critical_stretch = 0.0;  // 0: no fracture
   bool repulsion = true;
+  // rho_b above: a bond shorter than rho_b |xi0| also engages the repulsion. 0.8: EMU's 0.9
+  // engages it in confinement (bonds compressed > 10%) but not in uniform compression to the
+  // same volume, and adds 8% to the confined force at every resolution (data/pd/README.md).
+  double bonded_repulsion_ratio = 0.8;
   // kLinear: Silling's theta (LAMMPS peri/lps); kFinite: stable under confinement (above).
   Dilatation dilatation = Dilatation::kFinite;
-  // gamma of the non-affine stabilisation (above); 0: off. 0.5: no lattice collapse up to the
-  // pressure cap in any loading case at nodes_across 24 (data/pd/README.md).
-  double stabilization = 0.5;
+  // gamma of the non-affine stabilisation (above); 0: off. 0.2 (with the contact radius that
+  // follows the stretch and bonded_repulsion_ratio 0.8): no lattice collapse up to the pressure
+  // cap in any loading case at nodes_across 28 (0.1: the plastic ratio:0.5 grain collapses at
+  // eps 0.28), with little stiffening of the confined grain (data/pd/README.md).
+  double stabilization = 0.2;
   // Porous crush (above); off when crush_pressure_Pa is 0.
   double crush_pressure_Pa = 0.0;
   double crush_hardening_Pa = 0.0;

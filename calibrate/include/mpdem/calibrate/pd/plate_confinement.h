@@ -38,7 +38,10 @@ struct PlateRunOptions {
   StepSolver solver = StepSolver::kNewton;
   double max_strain = 0.3;           // plate travel / R for rate 1 at the last step
   int steps = 40;
-  double tolerance = 1e-4;           // |residual force| / plate-force scale
+  // |residual force| / plate-force scale. 1e-5: at 1e-4 a confined plastic grain (n = 10,
+  // triaxial) ends its steps with plate forces 1.1% apart between the two solvers (a soft
+  // non-affine mode); at 1e-5 they agree to 5e-5, for 6% more Newton force evaluations.
+  double tolerance = 1e-5;
   // Solver iterations per load step (newton: Krylov iterations; adr: relaxation iterations;
   // one force evaluation each). 50 000: with adr at n = 24 the first step of ratio:0
   // converged at 20 241 iterations (the residual falls late and fast); steps that find no
@@ -47,13 +50,15 @@ struct PlateRunOptions {
   double contact_radius_factor = 0.5;  // r_c = factor * h
   // The contact radius of node i is r_c lambda_i, lambda_i = J_i^(1/3) of its family (the
   // half-spacing of material between the node and the plate is compressed with the node), instead
-  // of r_c fixed (docs/design.md §3.4). Off by default: it lowers the n = 10 Hertz ratio at
-  // eps 0.02 below 1 (data/pd/README.md).
-  bool contact_radius_follows_stretch = false;
+  // of r_c fixed (docs/design.md §3.4). With the onset below, the default: a fixed radius
+  // squeezes the node set of a confined grain into a cell h/2 smaller than the plates' (the
+  // confined force 1.2-1.6 p(V) A at n = 12, data/pd/README.md).
+  bool contact_radius_follows_stretch = true;
   // With contact_radius_follows_stretch: rho_i = r_c min(1, lambda_i / onset), the radius shrinks
   // only once the family's volumetric stretch lambda_i = J_i^(1/3) falls below the onset, so the
-  // first (Hertz) contact keeps r_c. 1: from the first compression.
-  double contact_radius_stretch_onset = 1.0;
+  // first (Hertz) contact keeps r_c (0.97: as the fixed radius to eps 0.04 at n = 10). 1: from
+  // the first compression.
+  double contact_radius_stretch_onset = 0.97;
   // Plate penalty k_w = factor * c_S h^3 / delta (c_S = 270 k/(pi delta^4)); the factor 1 of
   // the node-node repulsion is far too soft for the plates (docs/design.md §3.4). Tests check
   // that 10x stiffer changes the plate forces by < 2%.
