@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 #include "fit_problem.h"
 
@@ -11,18 +12,27 @@ namespace mpdem::calibrate::fit::detail {
 
 namespace {
 
+// Seed and variational use the first six parameters only (A .. threshold): their Jets carry six
+// derivatives instead of ten (the autodiff cost grows with the Jet size).
+constexpr int kCommonParameters = kFirstPlasticParameter;
+
 // One observation: r = sqrt(w) (F_model - F_data) / s. The law's template code runs on Jets.
+// The parameter block is x[0 .. N); the rest of the vector enters as constants (`tail`).
+template <int N>
 struct ObservationResidual {
   const CaseData* data;
   int row, group;
   double force_N, factor;  // factor = sqrt(w) / s
   law::Variant variant;
   bool hertz;
+  const double* tail;  // x[N .. kNumParameters)
 
   template <typename T>
   bool operator()(const T* x, T* residual) const {
     using std::isfinite;
-    const auto law = LawParameters(x);
+    T all[kNumParameters];
+    for (int i = 0; i < kNumParameters; ++i) all[i] = i < N ? x[i] : T(tail[i - N]);
+    const auto law = LawParameters(all);
     const auto state = RowState(law, *data, row);
     const T force = GroupForce(law, variant, hertz, *data, state, row, group);
     residual[0] = (force - T(force_N)) * T(factor);
@@ -49,15 +59,22 @@ LocalResult SolveLocal(const Problem& problem, const ParameterVector& start, std
   LocalResult result;
   ParameterVector x = start;
   ceres::Problem ceres_problem;
-  for (const Observation& obs : problem.observations) {
-    auto* functor = new ObservationResidual{&problem.cases[obs.case_index], obs.row, obs.group,
-                                            obs.data_N, obs.sqrt_weight / obs.scale, o.variant, o.hertz};
-    ceres_problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<ObservationResidual, 1, kNumParameters>(functor),
-        MakeLoss(used_loss, obs.loss_scale), x.data());
-  }
+  const int block = o.variant == law::Variant::kPlastic ? kNumParameters : kCommonParameters;
+  auto add_residuals = [&](auto size) {
+    constexpr int N = decltype(size)::value;
+    for (const Observation& obs : problem.observations) {
+      auto* functor = new ObservationResidual<N>{&problem.cases[obs.case_index], obs.row, obs.group, obs.data_N,
+                                                 obs.sqrt_weight / obs.scale, o.variant, o.hertz, x.data() + N};
+      ceres_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ObservationResidual<N>, 1, N>(functor),
+                                     MakeLoss(used_loss, obs.loss_scale), x.data());
+    }
+  };
+  if (block == kNumParameters)
+    add_residuals(std::integral_constant<int, kNumParameters>{});
+  else
+    add_residuals(std::integral_constant<int, kCommonParameters>{});
   std::vector<int> fixed;
-  for (int i = 0; i < kNumParameters; ++i) {
+  for (int i = 0; i < block; ++i) {
     if (!o.free[i]) {
       fixed.push_back(i);
       continue;
@@ -65,11 +82,11 @@ LocalResult SolveLocal(const Problem& problem, const ParameterVector& start, std
     ceres_problem.SetParameterLowerBound(x.data(), i, o.lower[i]);
     ceres_problem.SetParameterUpperBound(x.data(), i, o.upper[i]);
   }
-  const int num_free = kNumParameters - static_cast<int>(fixed.size());
+  const int num_free = block - static_cast<int>(fixed.size());
   if (num_free == 0) {
     ceres_problem.SetParameterBlockConstant(x.data());
   } else if (!fixed.empty()) {
-    ceres_problem.SetManifold(x.data(), new ceres::SubsetManifold(kNumParameters, fixed));
+    ceres_problem.SetManifold(x.data(), new ceres::SubsetManifold(block, fixed));
   }
 
   ceres::Solver::Options options;

@@ -596,7 +596,7 @@ std::string FitResult::BriefReport() const {
     << " iterations, " << residuals << " residuals, rms " << Fmt(rms_N) << " N, R^2 " << Fmt(r2, 6)
     << (identifiable ? "" : ", NOT identifiable") << "\n";
   for (int i = 0; i < kNumParameters; ++i) {
-    o << "  " << std::left << std::setw(12) << kParameterNames[i] << std::setw(12) << Fmt(value[i], 6);
+    o << "  " << std::left << std::setw(19) << kParameterNames[i] << std::setw(12) << Fmt(value[i], 6);
     if (!options.free[i]) o << " (fixed)";
     else if (se[i]) o << " +- " << Fmt(*se[i], 3);
     else o << " +- (unresolved)";
