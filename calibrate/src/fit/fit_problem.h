@@ -62,12 +62,15 @@ law::Parameters<T> LawParameters(const T* x) {
   return law::Parameters<T>{x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9]};
 }
 
+// Which terms of the law GroupForce sums.
+enum class Terms { kAll, kMultipoint, kPair };
+
 // Model force of one plate group at one row (mean over its plates, N): the multipoint term
-// and, when `pair` is set, the variant's pair term (Hertz when `hertz`, the plastic contact
-// with the row's strain history).
+// and the variant's pair term (Hertz when `hertz`, the plastic contact with the row's strain
+// history), or one of them.
 template <typename T>
 T GroupForce(const law::Parameters<T>& law, law::Variant variant, bool hertz, const CaseData& c,
-             const law::GrainState<T>& state, int row, int group, bool pair = true) {
+             const law::GrainState<T>& state, int row, int group, Terms terms = Terms::kAll) {
   const double* strain = c.strains(row);
   const double* strain_max = c.strain_maxima(row);
   const bool plastic = variant == law::Variant::kPlastic;
@@ -75,8 +78,8 @@ T GroupForce(const law::Parameters<T>& law, law::Variant variant, bool hertz, co
       plastic ? law::ThetaMax<T>(strain, strain_max, static_cast<int>(c.contacts.size())) : T(0);
   T sum = T(0);
   for (int k : c.groups[group]) {
-    sum += law::ContactForce(law, variant, state, strain[k]);
-    if (pair && (plastic || hertz))
+    if (terms != Terms::kPair) sum += law::ContactForce(law, variant, state, strain[k]);
+    if (terms != Terms::kMultipoint && (plastic || hertz))
       sum += law::PairForce(law, variant, c.grain, hertz, strain[k], state.theta, strain_max[k], theta_max);
   }
   return sum / T(static_cast<double>(c.groups[group].size()));

@@ -51,8 +51,7 @@ ParameterVector ClosedFormStart(const Problem& problem, std::string& note) {
         double f = c.group_force_N[r * c.num_groups() + q];
         if (o.variant == law::Variant::kPlastic) {
           // The plastic contact at the initial values (its parameters are not part of the slopes).
-          f -= GroupForce(law0, o.variant, o.hertz, c, RowState(law0, c, r), r, q) -
-               GroupForce(law0, o.variant, o.hertz, c, RowState(law0, c, r), r, q, false);
+          f -= GroupForce(law0, o.variant, o.hertz, c, RowState(law0, c, r), r, q, Terms::kPair);
         } else if (o.hertz) {
           f -= law::HertzForce(law0.hertz_scale, c.grain, c.group_strain[r * c.num_groups() + q]);
         }
@@ -99,7 +98,7 @@ ParameterVector ClosedFormStart(const Problem& problem, std::string& note) {
     for (const Sample& s : samples) {
       const CaseData& c = problem.cases[s.case_index];
       const auto state = RowState(law, c, s.row);
-      const double f1 = GroupForce(law, o.variant, false, c, state, s.row, s.group, false);
+      const double f1 = GroupForce(law, o.variant, false, c, state, s.row, s.group, Terms::kMultipoint);
       if (!std::isfinite(f1)) return std::numeric_limits<double>::infinity();
       const double w = s.weight / (s.scale * s.scale);
       sff += w * f1 * f1, sfr += w * f1 * s.multipoint_force, srr += w * s.multipoint_force * s.multipoint_force;

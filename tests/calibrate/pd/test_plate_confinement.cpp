@@ -181,19 +181,24 @@ TEST(PlateConfinement, UniaxialSmallStrainIsNearHertz) {
   }
 }
 
+// The n = 10 elastic grain squeezed triaxially to eps 0.15 in 12 steps, cap off, with a fixed
+// contact radius or one that follows the stretch from `onset` on (the two tests below).
+PlateRunOptions ConfinedTriaxial(bool follows, double onset) {
+  auto o = Options("triaxial", 0.15, 12);
+  o.pressure_cap_Pa = 1e15;
+  o.contact_radius_follows_stretch = follows;
+  o.contact_radius_stretch_onset = onset;
+  return o;
+}
+
 // A contact radius that follows the node's stretch (docs/design.md §3.4) moves the family of
 // every node in contact: its force is the penalty energy's gradient, so the energy balance holds
 // as with the fixed radius, and the confined triaxial grain, whose half-spacing of material under
 // the plates is no longer rigid, carries less force at the same plate travel.
 TEST(PlateConfinement, ContactRadiusFollowingTheStretchKeepsTheEnergyBalance) {
   const Grain g = SmallGrain(NodeSet::kShells, 10);
-  auto fixed = Options("triaxial", 0.15, 12), follows = fixed;
-  fixed.pressure_cap_Pa = follows.pressure_cap_Pa = 1e15;
-  fixed.contact_radius_follows_stretch = false;
-  follows.contact_radius_follows_stretch = true;
-  follows.contact_radius_stretch_onset = 1.0;
-  const auto a = RunPlateConfinement(g, Material(), fixed);
-  const auto b = RunPlateConfinement(g, Material(), follows);
+  const auto a = RunPlateConfinement(g, Material(), ConfinedTriaxial(false, 1.0));
+  const auto b = RunPlateConfinement(g, Material(), ConfinedTriaxial(true, 1.0));
   ASSERT_EQ(LastValid(b), b.steps - 1);
   EXPECT_EQ(b.unconverged_steps, 0);
   const int k = b.steps - 1;
@@ -226,13 +231,8 @@ TEST(PlateConfinement, ContactRadiusOnsetLeavesTheFirstContactAlone) {
       EXPECT_NEAR(b.plate_force_N[k * kPlates], a.plate_force_N[k * kPlates], 1e-3 * a.plate_force_N[k * kPlates]);
     }
   }
-  auto tri_fixed = Options("triaxial", 0.15, 12), tri = tri_fixed;
-  tri_fixed.pressure_cap_Pa = tri.pressure_cap_Pa = 1e15;
-  tri_fixed.contact_radius_follows_stretch = false;
-  tri.contact_radius_follows_stretch = true;
-  tri.contact_radius_stretch_onset = 0.97;
-  const auto c = RunPlateConfinement(g, Material(), tri_fixed);
-  const auto d = RunPlateConfinement(g, Material(), tri);
+  const auto c = RunPlateConfinement(g, Material(), ConfinedTriaxial(false, 0.97));
+  const auto d = RunPlateConfinement(g, Material(), ConfinedTriaxial(true, 0.97));
   ASSERT_EQ(LastValid(d), d.steps - 1);
   EXPECT_EQ(d.unconverged_steps, 0);
   const int k = d.steps - 1;

@@ -38,9 +38,9 @@ std::optional<std::string> CheckLawObject(const Json& object) {
   for (auto it = object.begin(); it != object.end(); ++it) {
     const std::string& k = it.key();
     if (k == "variant") {
-      if (!it->is_string() || !law::VariantFromString(it->get<std::string>()))
-        return "law_parameters.variant: must be \"seed\" or \"variational\"";
-      if (*law::VariantFromString(it->get<std::string>()) == law::Variant::kPlastic)
+      const auto variant = it->is_string() ? law::VariantFromString(it->get<std::string>()) : std::nullopt;
+      if (!variant) return "law_parameters.variant: must be \"seed\" or \"variational\"";
+      if (*variant == law::Variant::kPlastic)
         return "law_parameters.variant: plastic is a law of the fit; the DEM runs seed and variational";
     } else if (k == "A" || k == "p" || k == "m" || k == "beta" || k == "hertz_scale" || k == "threshold") {
       if (!it->is_number()) return "law_parameters." + k + ": must be a number";

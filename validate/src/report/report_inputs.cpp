@@ -95,7 +95,8 @@ FitInput ReadFit(const engine::InputArtifact& in) {
       throw TaskError(where + ": " + g +
                       "loading_strain/used must be [rows] and group_of_plate [12]");
     for (std::int64_t u : used) c.used.push_back(u != 0);
-    // step_phase: fits since the plastic law; older artifacts are all loading.
+    // step_phase: absent from artifacts of calibrate.multipoint_fit version 3 and earlier, whose
+    // rows are all loading.
     if (r.Has(g + "step_phase")) {
       const std::vector<std::int64_t> phase = r.ReadInts(g + "step_phase");
       if (phase.size() != c.rows) throw TaskError(where + ": " + g + "step_phase must be [rows]");

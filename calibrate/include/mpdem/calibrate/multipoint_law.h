@@ -290,13 +290,19 @@ inline T GrainEnergy(const Parameters<T>& law, const Grain& grain, const S* stra
 //   unloading (Oliver & Pharr 1992): the elastic part s_e = min(s_max, s_y) + lambda
 //     max(0, s_max - s_y) recovers, F = F(s_max) ((s - s_r)/s_e)^q with s_r = s_max - s_e the
 //     permanent flattening; zero below s_r.
+// sqrt(s_y) = pi y / (2H), the square root of the plastic contact's yield strain.
+template <typename T>
+inline T PlasticYieldRoot(const Parameters<T>& law) {
+  return T(M_PI / 2.0) * law.yield_ratio / law.hertz_scale;
+}
+
 template <typename T>
 inline T PlasticLoadingForce(const Parameters<T>& law, const Grain& grain, const T& s) {
   using std::sqrt;
   if (!(s > T(0))) return T(0);
   const double e_star = grain.youngs_modulus_Pa / (1.0 - grain.poisson_ratio * grain.poisson_ratio);
   const T c = T(e_star * grain.radius_m * grain.radius_m);
-  const T root_y = T(M_PI / 2.0) * law.yield_ratio / law.hertz_scale;  // sqrt(s_y)
+  const T root_y = PlasticYieldRoot(law);
   const T s_y = root_y * root_y;
   if (!(s > s_y)) return law.hertz_scale * T(4.0 / 3.0) * c * s * sqrt(s);
   return law.hertz_scale * T(4.0 / 3.0) * c * s_y * root_y + T(M_PI) * law.yield_ratio * c * (s - s_y);
@@ -306,7 +312,7 @@ template <typename T>
 inline T PlasticPairForce(const Parameters<T>& law, const Grain& grain, const T& s, const T& s_max) {
   using std::pow;
   if (!(s < s_max)) return PlasticLoadingForce(law, grain, s);
-  const T root_y = T(M_PI / 2.0) * law.yield_ratio / law.hertz_scale;
+  const T root_y = PlasticYieldRoot(law);
   const T s_y = root_y * root_y;
   const T elastic = s_max > s_y ? s_y + law.recovery * (s_max - s_y) : s_max;
   const T residual = s_max - elastic;
@@ -344,7 +350,7 @@ inline GrainState<T> PlateForces(const Parameters<T>& law, Variant variant, cons
                                  bool with_hertz, const S* strain, int n, T* force,
                                  const S* strain_max = nullptr) {
   const GrainState<T> state = ComputeGrainState(law, grain, strain, n);
-  const T theta_max = ThetaMax<T>(strain, strain_max, n);
+  const T theta_max = variant == Variant::kPlastic ? ThetaMax<T>(strain, strain_max, n) : T(0);
   for (int j = 0; j < n; ++j) {
     force[j] = ContactForce(law, variant, state, strain[j]) +
                PairForce(law, variant, grain, with_hertz, strain[j], state.theta,
