@@ -169,6 +169,8 @@ PdSetup Setup(const Json& p) {
 class PlateConfinementStage final : public engine::StageKind {
  public:
   std::string name() const override { return "pd.plate_confinement"; }
+  // 7: the Newton-Krylov operator keeps the plate's stiffness for a node that chatters in and
+  // out of contact (the equilibrium within the tolerance, fewer force evaluations).
   // 6: the contact radius follows the stretch below J^(1/3) 0.97, stabilisation gamma 0.2,
   // bonds engage the repulsion below 0.8 of their length (the confined force is p(V) A within
   // 10%), `bonded_repulsion_ratio`; tolerance 1e-5.
@@ -177,7 +179,7 @@ class PlateConfinementStage final : public engine::StageKind {
   // evaluations per step in the artifact.
   // 4: finite dilatation and non-affine stabilisation by default (no lattice collapse when
   // confined), the pressure cap, unloading, the porous crush; curves carry the step phase.
-  int version() const override { return 6; }
+  int version() const override { return 7; }
   std::string doc() const override {
     return "Peridynamic single grain (linear peridynamic solid with finite dilatation and non-affine "
            "stabilisation, Mitchell plasticity, optional porous crush and critical-stretch fracture) "

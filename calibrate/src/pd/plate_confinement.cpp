@@ -115,11 +115,13 @@ void ProjectOnPlates(const Plates& p, std::vector<double>& y, std::vector<double
 // on i and -(V_i/V_j) k_w g d rho_i/d y_j on the nodes j of i's family, with
 // d rho_i / d y_j = r_c (d lambda_i/d|Y|) M_ij (M_ij = Y/|Y|) and d rho_i/d y_i = -sum_j of them.
 // Returns each plate's force, sum_i V_i k_w g (N, positive in compression; -dE/dd_a), and puts
-// the penalty energy in *energy_J.
+// the penalty energy in *energy_J; *contact (optional, n x 12) marks the overlapping pairs (i, a).
 std::array<double, kPlates> AddPlatePenalty(const Plates& p, const Grain& g, const std::vector<double>& y,
-                                            double stiffness, std::vector<double>& force, double* energy_J) {
+                                            double stiffness, std::vector<double>& force, double* energy_J,
+                                            std::vector<char>* contact = nullptr) {
   std::array<double, kPlates> reaction{};
   double energy = 0.0;
+  if (contact) contact->assign(static_cast<std::size_t>(g.nodes) * kPlates, 0);
   std::vector<double> slope;
   for (int i = 0; i < g.nodes; ++i) {
     const double* yi = &y[3 * i];
@@ -132,6 +134,7 @@ std::array<double, kPlates> AddPlatePenalty(const Plates& p, const Grain& g, con
       if (!p.present[a]) continue;
       const double over = Dot(p.normal[a], yi) - p.contact_plane[a] - shift;
       if (over <= 0.0) continue;
+      if (contact) (*contact)[static_cast<std::size_t>(i) * kPlates + a] = 1;
       const double kg = stiffness * over;
       for (int c = 0; c < 3; ++c) force[3 * i + c] -= kg * p.normal[a][c];
       reaction[a] += g.volume_m3[i] * stiffness * over;
@@ -487,10 +490,11 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
     // Force density at `at` with the plate penalty, the free rigid modes removed; the plate
     // reactions go to *rxn. Returns the residual ||V F|| / force scale.
     // `raw` (optional) receives the force before the rigid modes are removed.
+    // `contact` (optional) receives the overlapping node-plate pairs.
     auto evaluate = [&](const std::vector<double>& at, std::vector<double>& f, std::array<double, kPlates>& rxn,
-                        std::vector<double>* raw = nullptr) {
+                        std::vector<double>* raw = nullptr, std::vector<char>* contact = nullptr) {
       kernel.ComputeForce(at, f, o.threads);
-      rxn = AddPlatePenalty(plates, g, at, penalty, f, nullptr);
+      rxn = AddPlatePenalty(plates, g, at, penalty, f, nullptr, contact);
       if (raw) *raw = f;
       if (o.remove_rigid_modes) RemoveRigidModes(g, at, inv_mass, free_translation, f);
       ++evaluations;
@@ -572,7 +576,25 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
       // change of the contact set the tangent is a poor model beyond a few iterations); then a
       // line search along d from alpha = 1. Iterations count the Krylov iterations (one force
       // evaluation each).
+      // Contact chatter: a node just off a plate, whose equilibrium is at (or near) zero
+      // overlap, has no penalty in the tangent at the iterate, so the Newton step drives it into
+      // the plate; the line search then stops at an alpha of ~0.02 where that one overlap
+      // dominates the energy, and the next iteration pulls the node out again (at n = 12,
+      // triaxial, 1 000 evaluations in one load step for a residual 10x up and down). A pair
+      // (i, a) that the line search has found entering contact in kChatterSearches line searches
+      // of the load step therefore keeps the plate's stiffness k_w n_a n_a^T in the Krylov
+      // operator for the next kHoldSearches line searches while it is off the plate: the model
+      // then holds the node near the plate, the line search (on the true forces) decides where
+      // it settles, and the converged state is that of the true residual. At n = 12 (20 steps to
+      // eps 0.15) 3 to 5 searches give the same cost within 4% over the five default cases,
+      // 1 costs more than none (triaxial); holding 8, 20 or 40 searches within 7%.
       constexpr int kMaxKrylov = 20;
+      constexpr int kChatterSearches = 4, kHoldSearches = 20;
+      std::vector<char> contact_iterate, contact_trial;  // overlapping pairs (i, a), n x 12
+      std::vector<std::uint8_t> entered(static_cast<std::size_t>(n) * kPlates, 0);  // line searches
+      std::vector<char> entered_now(entered.size(), 0);
+      std::vector<std::uint8_t> held_searches(entered.size(), 0);
+      std::vector<std::pair<int, int>> held;  // pairs off the plate with the plate's stiffness
       constexpr double kSlopeRatio = 0.5;
       constexpr int kMaxSecantSteps = 4;
       std::vector<double>& z = accel;      // preconditioned residual
@@ -611,7 +633,9 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
         for (int trial = 0;; ++trial) {
           for (int k = 0; k < 3 * n; ++k) y[k] = y_base[k] + alpha * d[k];
           set_masses(y, 0.0);
-          residual = evaluate(y, force, reaction, &force_raw);
+          residual = evaluate(y, force, reaction, &force_raw, &contact_trial);
+          for (std::size_t k = 0; k < contact_trial.size(); ++k)
+            if (contact_trial[k] && !contact_iterate[k]) entered_now[k] = 1;
           const double s_alpha = weighted_dot(force, d);
           if (std::abs(s_alpha) <= kSlopeRatio * s0 || trial == kMaxSecantSteps || s_alpha == s_prev) return;
           // No positive curvature between the points: go twice as far while descending, else back.
@@ -623,7 +647,7 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
           if (alpha == a_prev) return;  // at the step-length limit
         }
       };
-      residual = evaluate(y, force, reaction, &force_raw);
+      residual = evaluate(y, force, reaction, &force_raw, &contact_trial);
       double eta = 0.5, residual_before = residual;
       for (int newton = 0; it < o.max_iterations; ++newton) {
         if (residual < o.tolerance) {
@@ -640,6 +664,13 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
           eta = std::clamp(eta, std::min(0.5, 0.5 * o.tolerance / residual), 0.5);
         }
         residual_before = residual;
+        contact_iterate = contact_trial;  // of the last evaluation: the iterate
+        held.clear();
+        for (int i = 0; i < n; ++i)
+          for (int a = 0; a < kPlates; ++a) {
+            const std::size_t k = static_cast<std::size_t>(i) * kPlates + a;
+            if (entered[k] >= kChatterSearches && !contact_iterate[k]) held.emplace_back(i, a);
+          }
         linear_residual = force;
         std::fill(d.begin(), d.end(), 0.0);
         precondition(linear_residual, z);
@@ -658,6 +689,11 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
           ++evaluations;
           ++it;
           for (int k = 0; k < 3 * n; ++k) kq[k] = -(kq[k] - force_raw[k]) / eps;
+          for (const auto& [i, a] : held) {
+            const Vec3& nv = plates.normal[a];
+            const double nq = Dot(nv, &q[3 * i]);
+            for (int c = 0; c < 3; ++c) kq[3 * i + c] += penalty * nq * nv[c];
+          }
           const double qkq = weighted_dot(kq, q);
           if (!(qkq > 0.0)) {
             if (j == 0) d = q;  // the preconditioned force, scaled by the line search
@@ -680,7 +716,15 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
           precondition(force, d);
           s0 = weighted_dot(force, d);
         }
+        std::fill(entered_now.begin(), entered_now.end(), 0);
         line_search(s0);
+        for (std::size_t k = 0; k < entered.size(); ++k)
+          if (entered_now[k] && entered[k] < 255) ++entered[k];
+        // A held pair is released after kHoldSearches line searches (and may be caught again):
+        // held for the rest of a long step (the first step of ratio:0 at n = 12 takes 180 Newton
+        // iterations), pairs whose state has changed starve the step (19 000 evaluations).
+        for (std::size_t k = 0; k < entered.size(); ++k)
+          if (entered[k] >= kChatterSearches && ++held_searches[k] >= kHoldSearches) entered[k] = held_searches[k] = 0;
       }
     }
 

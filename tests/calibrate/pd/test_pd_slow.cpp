@@ -142,10 +142,10 @@ TEST(PdConvergence, PlateForceConvergesWithNodesAcross) {
 // (from eps ~ 0.09), the triaxial plate force is the grain's pressure at the cell volume times
 // the face area, F = p(V) A, V = 5.5503 r^3, A = 1.3876 r^2, r = R (1 - eps), where p(V) is the
 // same PD grain's pressure under uniform compression: within 10% at eps 0.15 and 0.2, elastic
-// and plastic, at the default resolution (MPDEM_PD_CONVERGENCE_N overrides). Not met by the
-// default model: F / (p A) is 1.56 / 1.44 at n = 12 (elastic, eps 0.15 / 0.2); the fixed contact
-// radius (lever and under-fill, shrinking like h/R), the stabilisation and the short-range
-// repulsion make the excess (docs/design.md §3.5, data/pd/README.md).
+// and plastic, at the default resolution (MPDEM_PD_CONVERGENCE_N overrides). What it takes: the
+// contact radius that follows the stretch, gamma 0.2 and bonds engaging the repulsion below 0.8
+// of their length (a fixed radius, gamma 0.5 and 0.9 gave 1.56 / 1.44 at n = 12, elastic;
+// docs/design.md §3.5, data/pd/README.md).
 TEST(PdHighStrain, ConfinedTriaxialForceIsPressureTimesFaceArea) {
   GrainOptions go;
   if (const char* n_env = std::getenv("MPDEM_PD_CONVERGENCE_N")) go.nodes_across = std::atoi(n_env);
