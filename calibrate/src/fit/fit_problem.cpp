@@ -219,9 +219,10 @@ FitOptions FitOptions::FromParams(const Json& params) { return Params().Read(par
 std::optional<std::string> FitOptions::Validate() const {
   for (int i = 0; i < kNumParameters; ++i) {
     const std::string name = kParameterNames[i];
-    if (!std::isfinite(lower[i]) || !std::isfinite(upper[i]) || !(lower[i] < upper[i]))
-      return "bounds." + name + ": need finite lower < upper, got [" + Fmt(lower[i]) + ", " +
-             Fmt(upper[i]) + "]";
+    // A fixed parameter may have lower == upper (a prediction pins every value).
+    if (!std::isfinite(lower[i]) || !std::isfinite(upper[i]) || !(free[i] ? lower[i] < upper[i] : lower[i] <= upper[i]))
+      return "bounds." + name + ": need finite lower " + (free[i] ? "<" : "<=") + " upper, got [" + Fmt(lower[i]) +
+             ", " + Fmt(upper[i]) + "]";
     if (!std::isfinite(initial[i]) || initial[i] < lower[i] || initial[i] > upper[i])
       return "initial." + name + ": " + Fmt(initial[i]) + " is outside bounds [" + Fmt(lower[i]) +
              ", " + Fmt(upper[i]) + "]";

@@ -101,7 +101,13 @@ std::vector<double> CaseModelForces(const Problem& problem, int case_index,
 double Cost(const Problem& problem, const ParameterVector& x);
 
 // Closed-form start from log-log slopes (fit_start.cpp). Only free parameters change.
-ParameterVector ClosedFormStart(const Problem& problem, std::string& note);
+// `base`: the parameters that are not part of the closed form (the plastic pair term, the
+// threshold) and the fixed ones; null: the options' initial values.
+ParameterVector ClosedFormStart(const Problem& problem, std::string& note, const ParameterVector* base = nullptr);
+// The plastic law's unloading parameters (recovery lambda, exponent q, the free ones) on a
+// grid at the other values of `base`, least cost: each unloading branch depends on them alone
+// once the loading is fitted. `base` unchanged when no unloading step is used.
+ParameterVector UnloadingGridStart(const Problem& problem, const ParameterVector& base);
 
 // Searches (global search, multi-start) find basins on at most this many observations, spread
 // evenly over the data; the minima are then refined on all of them.

@@ -107,8 +107,9 @@ class MultipointFit final : public engine::StageKind {
   std::string name() const override { return "calibrate.multipoint_fit"; }
   // 2: Levenberg-Marquardt from several starts (the lowest of the distinct minima); 3: the
   // Halton sample costed on the multi-start's 250 observations; 4: ten parameters (threshold
-  // and the plastic law), per-case step_phase in the artifact.
-  int version() const override { return 4; }
+  // and the plastic law), per-case step_phase in the artifact; 5: the plastic law's two starts
+  // from the best minimum (its unloading parameters on a grid, then the closed form).
+  int version() const override { return 5; }
   std::string doc() const override {
     return "Fits the multipoint law (docs/design.md) to plate curves: closed-form start from log-log "
            "slopes, NLopt bounded global search and a Halton sample, Ceres Levenberg-Marquardt with autodiff from "

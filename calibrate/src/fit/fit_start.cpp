@@ -30,9 +30,9 @@ struct Sample {
 
 }  // namespace
 
-ParameterVector ClosedFormStart(const Problem& problem, std::string& note) {
+ParameterVector ClosedFormStart(const Problem& problem, std::string& note, const ParameterVector* base) {
   const FitOptions& o = problem.options;
-  ParameterVector x = o.initial;
+  ParameterVector x = base ? *base : o.initial;
   const auto law0 = LawParameters(x.data());
   constexpr int kA = 0, kP = 1, kM = 2, kBeta = 3;
 
@@ -50,7 +50,7 @@ ParameterVector ClosedFormStart(const Problem& problem, std::string& note) {
         if (!c.used[r] || c.unloading[r] || !(eps > 0.0)) continue;
         double f = c.group_force_N[r * c.num_groups() + q];
         if (o.variant == law::Variant::kPlastic) {
-          // The plastic contact at the initial values (its parameters are not part of the slopes).
+          // The plastic contact at the base values (its parameters are not part of the slopes).
           f -= GroupForce(law0, o.variant, o.hertz, c, RowState(law0, c, r), r, q, Terms::kPair);
         } else if (o.hertz) {
           f -= law::HertzForce(law0.hertz_scale, c.grain, c.group_strain[r * c.num_groups() + q]);
@@ -148,6 +148,35 @@ ParameterVector ClosedFormStart(const Problem& problem, std::string& note) {
       << " plate groups); intercepts fitted on " << samples.size() << " points";
   note = msg.str();
   return x;
+}
+
+ParameterVector UnloadingGridStart(const Problem& problem, const ParameterVector& base) {
+  const FitOptions& o = problem.options;
+  bool unloading = false;
+  for (const CaseData& c : problem.cases)
+    for (int r = 0; r < c.rows(); ++r) unloading = unloading || (c.weight > 0.0 && c.used[r] && c.unloading[r]);
+  const bool free_l = o.free[kRecovery], free_q = o.free[kUnloadingExponent];
+  if (!unloading || !(free_l || free_q)) return base;
+  ParameterVector best = base, trial = base;
+  double best_cost = Cost(problem, base);
+  double l_lo = o.lower[kRecovery], l_hi = o.upper[kRecovery];
+  double q_lo = o.lower[kUnloadingExponent], q_hi = o.upper[kUnloadingExponent];
+  // A coarse grid, then two refinements around the best cell (as the closed form's).
+  for (int level = 0; level < 3; ++level) {
+    const int k = level == 0 ? 17 : 9;
+    double best_l = best[kRecovery], best_q = best[kUnloadingExponent];
+    for (int i = 0; i < (free_l ? k : 1); ++i)
+      for (int j = 0; j < (free_q ? k : 1); ++j) {
+        if (free_l) trial[kRecovery] = l_lo + (l_hi - l_lo) * i / (k - 1);
+        if (free_q) trial[kUnloadingExponent] = q_lo + (q_hi - q_lo) * j / (k - 1);
+        const double cost = Cost(problem, trial);
+        if (cost < best_cost) best_cost = cost, best = trial, best_l = trial[kRecovery], best_q = trial[kUnloadingExponent];
+      }
+    const double dl = (l_hi - l_lo) / (k - 1), dq = (q_hi - q_lo) / (k - 1);
+    if (free_l) l_lo = std::max(o.lower[kRecovery], best_l - dl), l_hi = std::min(o.upper[kRecovery], best_l + dl);
+    if (free_q) q_lo = std::max(o.lower[kUnloadingExponent], best_q - dq), q_hi = std::min(o.upper[kUnloadingExponent], best_q + dq);
+  }
+  return best;
 }
 
 }  // namespace mpdem::calibrate::fit::detail

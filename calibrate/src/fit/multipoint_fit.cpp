@@ -255,6 +255,30 @@ FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOpti
   }
   if (!best)
     throw TaskError("calibrate.multipoint_fit: Levenberg-Marquardt failed from every start (" + last_failure);
+  // The plastic law's closed-form start subtracts the pair term at the initial values, which may
+  // be far from the fitted ones, and leaves the unloading parameters at theirs. Two more starts
+  // from the best minimum: its unloading parameters on a grid (UnloadingGridStart), and from
+  // there the closed form of the multipoint parameters with the best minimum's pair term. They
+  // reach basins that the global search in ten dimensions missed (noise-free curves of known
+  // parameters, docs/design.md §5.3). Derived from the best minimum, they do not count as
+  // independent starts of a minimum already found.
+  if (options.variant == law::Variant::kPlastic) {
+    std::string note;
+    const detail::ParameterVector unloading = detail::UnloadingGridStart(problem, best->value);
+    const detail::ParameterVector closed_form = detail::ClosedFormStart(problem, note, &unloading);
+    for (const detail::ParameterVector* start : {&unloading, &closed_form}) {
+      detail::LocalResult local = detail::SolveLocal(problem, *start);
+      if (!local.usable || !std::isfinite(local.cost)) continue;
+      bool known = false;
+      for (const LocalMinimum& m : result.minima)
+        known = known || detail::SearchDistance(options, m.value, local.value) < kSameMinimum;
+      result.starts_run += 1;
+      AddMinimum(result.minima, options, local.value, local.cost, known ? 0 : 1, kSameMinimum, true);
+      if (local.cost < best->cost) best = std::move(local);
+    }
+  }
+
+
   for (const LocalMinimum& m : coarse_only) {
     result.starts_run += m.starts;
     result.minima.push_back(m);
@@ -400,8 +424,10 @@ PredictionResult PredictCurves(const std::vector<PlateCurves>& curves, const Fit
   options.free.fill(false);  // nothing is fitted: every observation is a prediction
   options.case_weights.clear();
   options.initial = value;
-  for (int i = 0; i < kNumParameters; ++i)
-    options.lower[i] = std::min(options.lower[i], value[i]), options.upper[i] = std::max(options.upper[i], value[i]);
+  // The bounds are the law's values: Validate then checks the values themselves (a fit's bounds
+  // may admit what the law with a threshold does not, e.g. m < 1 when the fit found m >= 1).
+  options.lower = value;
+  options.upper = value;
   if (auto message = options.Validate()) throw UserError(*message);
   PredictionResult result;
   const detail::Problem problem = detail::BuildProblem(curves, options, result.warnings);

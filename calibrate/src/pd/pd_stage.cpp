@@ -49,9 +49,9 @@ const engine::ParamTable<PdStageOptions>& PdParams() {
                {.doc = "shells: concentric shells, surface at R - h/2 everywhere; cubic: simple cubic lattice"})
       .Add("nodes_across", &O::grain, &G::nodes_across,
            {.unit = "1", .minimum = 4, .maximum = 200,
-            .doc = "nodes across a diameter, h = 2R/n (even for shells); 28: with stage version 5 the plate "
-                   "force changed < 5% in every case from 28 to 32 (data/pd/convergence.md, not repeated for "
-                   "version 6)"})
+            .doc = "nodes across a diameter, h = 2R/n (even for shells); 24: the plate force at strain 0.1 "
+                   "and 0.2 changes by < 5% in every default case from 24 to 28, not from 20 to 24 "
+                   "(data/pd/convergence.md)"})
       .Add("horizon_factor", &O::grain, &G::horizon_factor,
            {.unit = "1", .minimum = 1.0, .maximum = 6.0, .doc = "horizon delta = factor * h"})
       .AddEnum("influence", &O::grain, &G::influence, {pd::Influence::kOne, pd::Influence::kInverseLength},

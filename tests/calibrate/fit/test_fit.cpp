@@ -368,5 +368,32 @@ TEST(MultipointFit, FindsTheGlobalMinimumOrSaysItMayNotHaveFiveCases) {
   ExpectGlobalRecovery({"uniaxial", "triaxial", "ratio:0", "ratio:0.25", "ratio:0.5"});
 }
 
+// A plastic law with a threshold predicts its own curves exactly, whatever bounds the options
+// carry (the law's values are checked, not the fit's bounds: m >= 1 with tau_0 > 0).
+TEST(MultipointFit, PredictionOfThePlasticLawWithAThresholdIsExact) {
+  SyntheticSpec spec;
+  spec.variant = law::Variant::kPlastic;
+  spec.unload_steps = 10;
+  spec.law.m = 1.5;
+  spec.law.threshold = 0.001;
+  spec.law.pair_beta = 0.05;
+  spec.law.yield_ratio = 0.08;
+  spec.law.recovery = 0.2;
+  spec.law.unloading_exponent = 1.5;
+  FitOptions options;  // lower bound of m: 0
+  options.variant = law::Variant::kPlastic;
+  const std::vector<std::string> cases = {"uniaxial", "ratio:0.25"};
+  const PredictionResult r = PredictCurves(Curves(cases, spec), options, Truth(spec));
+  ASSERT_EQ(r.cases.size(), cases.size());
+  for (const CaseResult& c : r.cases) EXPECT_GT(c.r2, 1.0 - 1e-12) << c.name;
+  spec.law.m = 0.5;  // a law that the threshold forbids
+  EXPECT_THROW(PredictCurves(Curves(cases, spec), options, Truth(spec)), UserError);
+}
+
+// The plastic law, all ten parameters free, 15 unloading steps per case.
+TEST(MultipointFit, FindsThePlasticLawsGlobalMinimumOrSaysItMayNotHaveThreeCases) {
+  ExpectGlobalRecovery({"uniaxial", "triaxial", "ratio:0"}, law::Variant::kPlastic);
+}
+
 }  // namespace
 }  // namespace mpdem::calibrate::fit

@@ -52,9 +52,9 @@ TEST(PdStage, DefaultsMatchTheIssue) {
   const Json p = Resolved(kind, Json::object());
   EXPECT_EQ(p["radius_m"], 5e-4);
   EXPECT_EQ(p["node_set"], "shells");
-  // The resolution the convergence table selects (data/pd/convergence.md: from 28 to 32 every
-  // case changes by less than 5%).
-  EXPECT_EQ(p["nodes_across"], 28);
+  // The resolution the convergence table selects (data/pd/convergence.md: from 24 to 28 every
+  // case changes by less than 5%, from 20 to 24 triaxial does not).
+  EXPECT_EQ(p["nodes_across"], 24);
   EXPECT_EQ(p["horizon_factor"], 3.0);
   EXPECT_EQ(p["influence"], "one");
   EXPECT_EQ(p["youngs_modulus_Pa"], 5e9);

@@ -26,7 +26,7 @@ std::optional<Influence> InfluenceFromString(const std::string& name);
 struct GrainOptions {
   double radius_m = 5e-4;
   NodeSet node_set = NodeSet::kShells;
-  int nodes_across = 28;         // n; h = 2R/n. Even for shells. 28: data/pd/convergence.md
+  int nodes_across = 24;         // n; h = 2R/n. Even for shells. 24: data/pd/convergence.md
   double horizon_factor = 3.0;   // delta = horizon_factor * h
   Influence influence = Influence::kOne;
   bool partial_volume = false;   // V_j *= (delta + h/2 - |xi|)/h for |xi| > delta - h/2
