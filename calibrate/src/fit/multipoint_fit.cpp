@@ -295,6 +295,27 @@ FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOpti
     result.warnings.push_back("Levenberg-Marquardt stopped at max_iterations = " + std::to_string(options.max_iterations) +
                               " before converging: " + local.message);
   result.sigma2 = n > num_free ? 2.0 * local.cost / (n - num_free) : kNaN;
+  // A minimum within one standard error of the best in every free parameter is the best one
+  // again (Levenberg-Marquardt ends a flat basin's runs a little apart, beyond the 1e-4 search
+  // distance of AddMinimum): its starts count for the best, and it is not a second explanation.
+  if (result.minima.size() > 1 && local.covariance_ok && std::isfinite(result.sigma2) && result.sigma2 > 0.0) {
+    std::vector<double> se(num_free, 0.0);
+    for (int a = 0; a < num_free; ++a) se[a] = std::sqrt(std::max(0.0, local.covariance[a * num_free + a] * result.sigma2));
+    LocalMinimum& first = result.minima[0];
+    std::vector<LocalMinimum> kept = {first};
+    for (std::size_t k = 1; k < result.minima.size(); ++k) {
+      bool same = true;
+      for (int a = 0; a < num_free && same; ++a) {
+        const int i = result.free_index[a];
+        same = se[a] > 0.0 && std::abs(result.minima[k].value[i] - first.value[i]) <= se[a];
+      }
+      if (same)
+        kept[0].starts += result.minima[k].starts;
+      else
+        kept.push_back(result.minima[k]);
+    }
+    result.minima = std::move(kept);
+  }
   if (result.minima.size() > 1) {
     const LocalMinimum& first = result.minima[0];
     const LocalMinimum& second = result.minima[1];
