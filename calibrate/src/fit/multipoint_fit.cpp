@@ -167,16 +167,17 @@ void EvaluateCases(const detail::Problem& problem, const detail::ParameterVector
 // Counts a Levenberg-Marquardt result as `count` more starts of the first known minimum within
 // search distance `same`, or adds it as a new minimum. `keep_lower`: a known minimum takes the
 // lower-cost position (refined minima); else it keeps the first (coarse minima, the starts of
-// the refinement).
-void AddMinimum(std::vector<LocalMinimum>& minima, const FitOptions& options, const detail::ParameterVector& value,
+// the refinement). Returns true when the minimum was known.
+bool AddMinimum(std::vector<LocalMinimum>& minima, const FitOptions& options, const detail::ParameterVector& value,
                 double cost, int count, double same, bool keep_lower) {
   for (LocalMinimum& m : minima)
     if (detail::SearchDistance(options, m.value, value) < same) {
       m.starts += count;
       if (keep_lower && cost < m.cost) m.value = value, m.cost = cost;
-      return;
+      return true;
     }
   minima.push_back({value, cost, count});
+  return false;
 }
 
 }  // namespace
@@ -269,15 +270,12 @@ FitResult FitMultipointLaw(const std::vector<PlateCurves>& curves, const FitOpti
     for (const detail::ParameterVector* start : {&unloading, &closed_form}) {
       detail::LocalResult local = detail::SolveLocal(problem, *start);
       if (!local.usable || !std::isfinite(local.cost)) continue;
-      bool known = false;
-      for (const LocalMinimum& m : result.minima)
-        known = known || detail::SearchDistance(options, m.value, local.value) < kSameMinimum;
       result.starts_run += 1;
-      AddMinimum(result.minima, options, local.value, local.cost, known ? 0 : 1, kSameMinimum, true);
+      if (!AddMinimum(result.minima, options, local.value, local.cost, 0, kSameMinimum, true))
+        result.minima.back().starts = 1;  // a new minimum: this start reached it
       if (local.cost < best->cost) best = std::move(local);
     }
   }
-
 
   for (const LocalMinimum& m : coarse_only) {
     result.starts_run += m.starts;

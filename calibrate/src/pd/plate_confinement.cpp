@@ -718,13 +718,14 @@ PlateRunResult RunPlateConfinement(const Grain& g, const LpsMaterial& material,
         }
         std::fill(entered_now.begin(), entered_now.end(), 0);
         line_search(s0);
-        for (std::size_t k = 0; k < entered.size(); ++k)
+        // Count the entries; a held pair is released after kHoldSearches line searches (and may
+        // be caught again): held for the rest of a long step (the first step of ratio:0 at
+        // n = 12 takes 180 Newton iterations), pairs whose state has changed starve the step
+        // (19 000 evaluations).
+        for (std::size_t k = 0; k < entered.size(); ++k) {
           if (entered_now[k] && entered[k] < 255) ++entered[k];
-        // A held pair is released after kHoldSearches line searches (and may be caught again):
-        // held for the rest of a long step (the first step of ratio:0 at n = 12 takes 180 Newton
-        // iterations), pairs whose state has changed starve the step (19 000 evaluations).
-        for (std::size_t k = 0; k < entered.size(); ++k)
           if (entered[k] >= kChatterSearches && ++held_searches[k] >= kHoldSearches) entered[k] = held_searches[k] = 0;
+        }
       }
     }
 
