@@ -7,10 +7,10 @@ source "$(dirname "$0")/lib.sh" "$@"
 cat > m.json <<'JSON'
 {"pipeline": "simd",
  "stages": {
-   "dem": {"kind": "validate.die_compaction",
-           "params": {"grains": 150, "max_axial_stress_Pa": 20e6, "output_every": 50, "snapshots": 2,
-                      "aspect_ratio": 0.8, "fill_fraction": 0.45, "ram_speed_m_per_s": 1.0,
-                      "inertial_number_target": 5e-3}}}}
+   "packing": {"kind": "validate.packing", "params": {"grains": 150, "aspect_ratio": 0.8, "fill_fraction": 0.45}},
+   "dem": {"kind": "validate.die_compaction", "inputs": {"packing": "packing"},
+           "params": {"max_axial_stress_Pa": 20e6, "output_every": 50, "snapshots": 2,
+                      "ram_speed_m_per_s": 1.0, "inertial_number_target": 5e-3}}}}
 JSON
 levels=(baseline) missing=()
 if grep -qw avx2 /proc/cpuinfo; then levels+=(avx2); else missing+=(avx2); fi

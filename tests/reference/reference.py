@@ -56,15 +56,19 @@ CASES = {
     },
     "dem_density": {
         "stage": "dem",
-        "perturb": ("dem", "fill_fraction"),
+        "perturb": ("packing", "fill_fraction"),
         "tolerance": "exact",
         "manifest": {
             "pipeline": "reference-dem",
             "stages": {
+                "packing": {
+                    "kind": "validate.packing",
+                    "params": {"grains": 150, "aspect_ratio": 0.8, "fill_fraction": 0.45},
+                },
                 "dem": {
                     "kind": "validate.die_compaction",
-                    "params": {"grains": 150, "max_axial_stress_Pa": 20e6, "output_every": 10,
-                               "snapshots": 0, "aspect_ratio": 0.8, "fill_fraction": 0.45,
+                    "inputs": {"packing": "packing"},
+                    "params": {"max_axial_stress_Pa": 20e6, "output_every": 10, "snapshots": 0,
                                "ram_speed_m_per_s": 1.0, "inertial_number_target": 5e-3},
                 }
             },

@@ -7,7 +7,7 @@ add_executable(validate_dem_tests
 target_link_libraries(validate_dem_tests PRIVATE mpdem::validate GTest::gtest_main)
 target_compile_definitions(validate_dem_tests PRIVATE MPDEM_SOURCE_DIR="${MPDEM_SOURCE_DIR}")
 # The vectorised pair kernel's private header (its variants are tested directly).
-target_include_directories(validate_dem_tests PRIVATE ${MPDEM_SOURCE_DIR}/validate/src)
+target_include_directories(validate_dem_tests PRIVATE ${MPDEM_SOURCE_DIR}/validate/src ${MPDEM_SOURCE_DIR}/engine/src)
 # Tests that run two threads (named *Threads*, see tests/CMakeLists.txt) count as two processors,
 # so that `ctest -j 2` runs nothing beside them.
 gtest_discover_tests(validate_dem_tests

@@ -7,6 +7,11 @@
 #include <iomanip>
 #include <sstream>
 
+#include <unistd.h>
+
+#include <filesystem>
+
+#include "artifact_store.h"  // engine-internal PublishArtifact: the stages read their inputs' HDF5
 #include "mpdem/calibrate/multipoint_law.h"
 #include "mpdem/engine/error.h"
 #include "mpdem/validate/compaction.h"
@@ -47,10 +52,43 @@ std::unique_ptr<StageRun> RunStage(const engine::StageKind& kind, const Json& pa
 }
 
 // A small, fast compaction: 150 grains to 20 MPa and back.
+Json SmallPacking() { return Json{{"grains", 150}, {"aspect_ratio", 0.8}, {"fill_fraction", 0.45}}; }
 Json SmallCompaction() {
-  return Json{{"grains", 150},         {"max_axial_stress_Pa", 20e6}, {"output_every", 50},
-              {"snapshots", 4},        {"aspect_ratio", 0.8},         {"fill_fraction", 0.45},
+  return Json{{"max_axial_stress_Pa", 20e6}, {"output_every", 50}, {"snapshots", 4},
               {"ram_speed_m_per_s", 1.0}, {"inertial_number_target", 5e-3}};
+}
+
+// validate.packing run with `overrides` and published as an HDF5 artifact, as the engine hands
+// it to the compaction stages; the runs of this test binary share one directory.
+engine::InputArtifact PackingInput(const Json& overrides = SmallPacking(), StageRun** run_out = nullptr) {
+  struct Dir {  // removed when the test binary exits
+    std::filesystem::path path =
+        std::filesystem::temp_directory_path() / ("mpdem-test-packing-" + std::to_string(::getpid()));
+    Dir() { std::filesystem::create_directories(path); }
+    ~Dir() { std::filesystem::remove_all(path); }
+  };
+  static const Dir dir;
+  static std::vector<std::unique_ptr<StageRun>> runs;
+  auto kind = MakePackingStage();
+  runs.push_back(RunStage(*kind, Resolve(*kind, overrides), 1));
+  if (run_out) *run_out = runs.back().get();
+  engine::InputArtifact in;
+  in.key = std::string(16, '0') + std::to_string(runs.size()) + std::string(47, 'a');
+  in.key.resize(64, 'a');
+  in.label = "packing";
+  in.kind = "validate.packing";
+  in.summary = runs.back()->summary;
+  in.file = engine::PublishArtifact(runs.back()->artifact, in.summary, Json{{"code_version", "test"}}, dir.path, in.key).file;
+  return in;
+}
+
+using Inputs = std::map<std::string, std::vector<engine::InputArtifact>>;
+// The small packing, with the law input when given.
+Inputs SmallInputs(const engine::InputArtifact* fit = nullptr) {
+  static const engine::InputArtifact packing = PackingInput();
+  Inputs in{{"packing", {packing}}};
+  if (fit) in["law"] = {*fit};
+  return in;
 }
 
 // The same datasets (bitwise: NaN entries compare by their bits, as the digest does) and
@@ -117,7 +155,7 @@ TEST(DieCompaction, PlasticLawFromTheFitUnloadsAlongItsBranch) {
   auto kind = MakeDieCompactionStage();
   const Json params = Resolve(*kind, SmallCompaction());
   const engine::InputArtifact fit = PlasticFit();
-  auto one = RunStage(*kind, params, 1, {{"law", {fit}}});
+  auto one = RunStage(*kind, params, 1, SmallInputs(&fit));
   const Json& s = one->summary;
   EXPECT_EQ(s["law"]["variant"], "plastic");
   EXPECT_EQ(s["law"]["source"], "fit_plastic");
@@ -132,13 +170,13 @@ TEST(DieCompaction, PlasticLawFromTheFitUnloadsAlongItsBranch) {
   EXPECT_GT(final_density, fill + 0.05);  // plastic flattening stays
   EXPECT_LT(final_density, peak);         // the elastic part recovers
   EXPECT_EQ(phase.back(), 1);
-  auto two = RunStage(*kind, params, 2, {{"law", {fit}}});
+  auto two = RunStage(*kind, params, 2, SmallInputs(&fit));
   ExpectSameRuns(*one, *two);
 
   Json with_s = params;
   with_s["unloading_stiffness_ratio"] = 10.0;
   try {
-    RunStage(*kind, with_s, 1, {{"law", {fit}}});
+    RunStage(*kind, with_s, 1, SmallInputs(&fit));
     FAIL() << "an unloading_stiffness_ratio with the plastic law must fail";
   } catch (const UserError& e) {
     EXPECT_EQ(std::string(e.what()).rfind("unloading_stiffness_ratio", 0), 0u) << e.what();
@@ -146,7 +184,7 @@ TEST(DieCompaction, PlasticLawFromTheFitUnloadsAlongItsBranch) {
   engine::InputArtifact no_q = fit;
   no_q.summary["parameters"].erase("unloading_exponent");
   try {
-    RunStage(*kind, params, 1, {{"law", {no_q}}});
+    RunStage(*kind, params, 1, SmallInputs(&no_q));
     FAIL() << "a plastic fit without unloading_exponent must fail";
   } catch (const TaskError& e) {
     EXPECT_NE(std::string(e.what()).find("summary.parameters.unloading_exponent"), std::string::npos)
@@ -157,15 +195,15 @@ TEST(DieCompaction, PlasticLawFromTheFitUnloadsAlongItsBranch) {
 TEST(DieCompaction, SameDataAtOneAndTwoThreads) {
   auto kind = MakeDieCompactionStage();
   const Json params = Resolve(*kind, SmallCompaction());
-  auto one = RunStage(*kind, params, 1);
-  auto two = RunStage(*kind, params, 2);
+  auto one = RunStage(*kind, params, 1, SmallInputs());
+  auto two = RunStage(*kind, params, 2, SmallInputs());
   ExpectSameRuns(*one, *two);
   EXPECT_EQ(one->artifact.point_sets().size(), 4u);
 }
 
 TEST(DieCompaction, LoadingIsMonotoneAndUnloadingKeepsDensity) {
   auto kind = MakeDieCompactionStage();
-  auto run = RunStage(*kind, Resolve(*kind, SmallCompaction()), 1);
+  auto run = RunStage(*kind, Resolve(*kind, SmallCompaction()), 1, SmallInputs());
   const Json& s = run->summary;
   EXPECT_GE(s["max_axial_stress_Pa"].get<double>(), 20e6);
   ExpectDensityRisesWithStress(*run);
@@ -189,16 +227,15 @@ TEST(DieCompaction, LoadingIsMonotoneAndUnloadingKeepsDensity) {
   EXPECT_DOUBLE_EQ(run->progress.back(), 1.0);
 }
 
-// A die under 12 grain radii from axis to wall is warned about, and the warning states what
-// it measured and the test it made.
-TEST(DieCompaction, SmallDieWarningStatesItsTest) {
-  auto kind = MakeDieCompactionStage();
-  Json small = SmallCompaction();
+// A die under 12 grain radii from axis to wall is warned about by the packing, and the warning
+// states what it measured and the test it made.
+TEST(Packing, SmallDieWarningStatesItsTest) {
+  Json small = SmallPacking();
   small["grains"] = 40;
-  small["max_axial_stress_Pa"] = 2e6;
-  auto run = RunStage(*kind, Resolve(*kind, small), 1);
+  StageRun* run = nullptr;
+  PackingInput(small, &run);
   const double die_radius = std::get<double>(run->artifact.root_attributes().at("die_radius_m"));
-  const double grain_radius = Resolve(*kind, small)["radius_m"].get<double>();
+  const double grain_radius = 5e-4;
   ASSERT_LT(die_radius, 12 * grain_radius);
   std::ostringstream want;
   want << "die radius is " << std::setprecision(3) << die_radius / grain_radius
@@ -207,6 +244,35 @@ TEST(DieCompaction, SmallDieWarningStatesItsTest) {
       << want.str();
   const Json& listed = run->summary.at("warnings");
   EXPECT_NE(std::find(listed.begin(), listed.end(), Json(want.str())), listed.end()) << listed.dump();
+}
+
+// The compaction starts from the packing of its input: the same grains (the first snapshot is
+// the packing itself), the same die and column.
+TEST(Packing, TheCompactionStartsFromItsInput) {
+  const engine::InputArtifact packing = SmallInputs().at("packing").front();
+  engine::ArtifactReader reader = packing.Open();
+  const std::vector<double> position = reader.ReadDoubles("position_m");
+  const std::vector<double> radius = reader.ReadDoubles("radius_m");
+  ASSERT_EQ(position.size(), 3 * radius.size());
+  EXPECT_EQ(radius.size(), 150u);
+  auto kind = MakeDieCompactionStage();
+  Json params = Resolve(*kind, SmallCompaction());
+  params["max_axial_stress_Pa"] = 2e6;
+  auto run = RunStage(*kind, params, 1, SmallInputs());
+  const auto& data = run->artifact.datasets();
+  EXPECT_EQ(data.at("snapshots/0_start/position_m").f64, position);
+  EXPECT_EQ(data.at("snapshots/0_start/radius_m").f64, radius);
+  EXPECT_EQ(std::get<double>(run->artifact.root_attributes().at("die_radius_m")),
+            reader.ReadAttributeDouble("", "die_radius_m"));
+  EXPECT_EQ(std::get<double>(run->artifact.root_attributes().at("initial_height_m")),
+            reader.ReadAttributeDouble("", "height_m"));
+  // Without its packing the stage stops and says so.
+  try {
+    RunStage(*kind, params, 1, {});
+    FAIL() << "a compaction without a packing must fail";
+  } catch (const TaskError& e) {
+    EXPECT_NE(std::string(e.what()).find("input `packing` is missing"), std::string::npos) << e.what();
+  }
 }
 
 // Halving the ram speed (constant speed) moves the density-stress curve by less than 0.015 in
@@ -253,13 +319,13 @@ TEST(DieCompaction, LawComesFromTheFitArtifactWhenGiven) {
                      {"parameters",
                       {{"A", {{"value", 0.06}}}, {"p", {{"value", 0.2}}}, {"m", {{"value", 1.3}}},
                        {"beta", {{"value", 0.01}}}, {"hertz_scale", {{"value", 1.0}}}}}};
-  auto run = RunStage(*kind, params, 1, {{"law", {fit}}});
+  auto run = RunStage(*kind, params, 1, SmallInputs(&fit));
   EXPECT_EQ(run->summary["law"]["variant"], "variational");
   EXPECT_EQ(run->summary["law"]["A"].get<double>(), 0.06);
   EXPECT_EQ(run->summary["law"]["source"], "fit");
   fit.summary["parameters"].erase("beta");
   try {
-    RunStage(*kind, params, 1, {{"law", {fit}}});
+    RunStage(*kind, params, 1, SmallInputs(&fit));
     FAIL() << "a fit summary without beta must fail";
   } catch (const TaskError& e) {
     EXPECT_NE(std::string(e.what()).find("summary.parameters.beta"), std::string::npos) << e.what();
@@ -293,7 +359,7 @@ TEST(DieCompaction, BadLawParametersNameTheField) {
 // The default pipeline's compaction: 2000 grains to 250 MPa and back (minutes; label slow).
 TEST(DieCompaction, SlowDefaultCompaction) {
   auto kind = MakeDieCompactionStage();
-  auto run = RunStage(*kind, Resolve(*kind, Json::object()), 2);
+  auto run = RunStage(*kind, Resolve(*kind, Json::object()), 2, {{"packing", {PackingInput(Json::object())}}});
   const Json& s = run->summary;
   std::cout << s.dump(2) << "\n";
   EXPECT_GE(s["max_axial_stress_Pa"].get<double>(), 250e6);

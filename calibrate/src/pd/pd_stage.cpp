@@ -4,6 +4,7 @@
 #include <limits>
 #include <sstream>
 
+#include "mpdem/calibrate/pd/grain_params.h"
 #include "mpdem/calibrate/pd/plate_confinement.h"
 #include "mpdem/calibrate/plate_curves.h"
 #include "mpdem/engine/error.h"
@@ -19,83 +20,20 @@ using engine::Json;
 using engine::ParamSpec;
 using engine::ParamType;
 
-// pd.plate_confinement's parameters: the solver's option structs (their member initialisers
-// are the stage's defaults) and the grain material as a user gives it.
+// pd.plate_confinement's parameters: the grain (pd::GrainMaterialTable, shared with the other
+// stages that build PD grains), the loading case and the solver's options (their member
+// initialisers are the stage's defaults).
 struct PdStageOptions {
-  pd::GrainOptions grain;
-  double youngs_modulus_Pa = 5e9;      // Avicel PH-102 grain
-  double poisson_ratio = 0.4;
-  double density_kg_per_m3 = 1560.0;   // metadata for the DEM (the solve is quasi-static)
-  double yield_stress_Pa = 190e6;      // von Mises; 0: elastic
-  std::optional<double> critical_stretch;  // nullopt: no fracture
-  pd::Dilatation dilatation = pd::LpsMaterial{}.dilatation;
-  double stabilization = pd::LpsMaterial{}.stabilization;  // gamma of the non-affine stabilisation
-  double bonded_repulsion_ratio = pd::LpsMaterial{}.bonded_repulsion_ratio;
-  std::optional<double> crush_pressure_Pa;     // nullopt: solid grain (no porous crush)
-  double crush_hardening_Pa = 1e9;
-  double porosity = 0.2;
+  pd::GrainMaterialOptions material;
   Json loading_case = "triaxial";
   pd::PlateRunOptions run;
 };
 
 const engine::ParamTable<PdStageOptions>& PdParams() {
   using O = PdStageOptions;
-  using G = pd::GrainOptions;
   using R = pd::PlateRunOptions;
   static const auto* table = &(*new engine::ParamTable<O>)
-      .Add("radius_m", &O::grain, &G::radius_m,
-           {.unit = "m", .minimum = 0.0, .exclusive_minimum = true, .doc = "grain radius R"})
-      .AddEnum("node_set", &O::grain, &G::node_set, {pd::NodeSet::kShells, pd::NodeSet::kCubic}, &pd::ToString,
-               {.doc = "shells: concentric shells, surface at R - h/2 everywhere; cubic: simple cubic lattice"})
-      .Add("nodes_across", &O::grain, &G::nodes_across,
-           {.unit = "1", .minimum = 4, .maximum = 200,
-            .doc = "nodes across a diameter, h = 2R/n (even for shells); 24: the plate force at strain 0.1 "
-                   "and 0.2 changes by < 5% in every default case from 24 to 28, not from 20 to 24 "
-                   "(data/pd/convergence.md)"})
-      .Add("horizon_factor", &O::grain, &G::horizon_factor,
-           {.unit = "1", .minimum = 1.0, .maximum = 6.0, .doc = "horizon delta = factor * h"})
-      .AddEnum("influence", &O::grain, &G::influence, {pd::Influence::kOne, pd::Influence::kInverseLength},
-               &pd::ToString, {.doc = "influence function omega(|xi|): 1 or 1/|xi| (LAMMPS)"})
-      .Add("partial_volume", &O::grain, &G::partial_volume,
-           {.doc = "taper V_j by (delta + h/2 - |xi|)/h for bonds near the horizon"})
-      .Add("lattice_perturbation", &O::grain, &G::lattice_perturbation,
-           {.unit = "1", .minimum = 0.0, .maximum = 0.5, .exclusive_maximum = true,
-            .doc = "random move of each node coordinate, U(-p, p) * h (seeded)"})
-      .Add("random_rotation", &O::grain, &G::random_rotation, {.doc = "rotate the node set by a seeded random rotation"})
-      .Add("seed", &O::grain, &G::seed, {.minimum = 0, .doc = "seed of the perturbation and rotation"})
-      .Add("youngs_modulus_Pa", &O::youngs_modulus_Pa,
-           {.unit = "Pa", .minimum = 0.0, .exclusive_minimum = true, .doc = "Young's modulus E"})
-      .Add("poisson_ratio", &O::poisson_ratio,
-           {.unit = "1", .minimum = -1.0, .maximum = 0.5, .exclusive_minimum = true, .exclusive_maximum = true,
-            .doc = "Poisson ratio, in (-1, 0.5)"})
-      .Add("density_kg_per_m3", &O::density_kg_per_m3,
-           {.unit = "kg/m^3", .minimum = 0.0, .exclusive_minimum = true,
-            .doc = "grain density (metadata for the DEM; quasi-static solve)"})
-      .Add("yield_stress_Pa", &O::yield_stress_Pa,
-           {.unit = "Pa", .minimum = 0.0, .doc = "von Mises yield stress; 0 = elastic"})
-      .Add("critical_stretch", &O::critical_stretch,
-           {.unit = "1", .minimum = 0.0, .exclusive_minimum = true,
-            .doc = "bond breaks beyond this stretch; null = no fracture"})
-      .AddEnum("dilatation", &O::dilatation, {pd::Dilatation::kFinite, pd::Dilatation::kLinear}, &pd::ToString,
-               {.doc = "finite: dilatation exact for finite uniform strain and blind to simple shear (stable "
-                       "when confined); linear: Silling's LPS dilatation (LAMMPS peri/lps)"})
-      .Add("stabilization", &O::stabilization,
-           {.unit = "1", .minimum = 0.0, .maximum = 10.0,
-            .doc = "gamma of the non-affine stabilisation, G = gamma alpha (p/mu)^2; 0 = off (the lattice "
-                   "of a confined grain then fails beyond a few GPa)"})
-      .Add("bonded_repulsion_ratio", &O::bonded_repulsion_ratio,
-           {.unit = "1", .minimum = 0.1, .maximum = 1.0,
-            .doc = "a bond compressed below this fraction of its length also engages the node-node repulsion "
-                   "(EMU and LAMMPS peri use 0.9, which stiffens a confined grain by 8%)"})
-      .Add("crush_pressure_Pa", &O::crush_pressure_Pa,
-           {.unit = "Pa", .minimum = 0.0, .exclusive_minimum = true,
-            .doc = "porous grain: pressure at which pores start to close; null = solid grain"})
-      .Add("crush_hardening_Pa", &O::crush_hardening_Pa,
-           {.unit = "Pa", .minimum = 0.0,
-            .doc = "porous grain: rise of the crush pressure per unit plastic volume strain"})
-      .Add("porosity", &O::porosity,
-           {.unit = "1", .minimum = 0.0, .maximum = 0.9, .exclusive_minimum = true,
-            .doc = "porous grain: pore volume fraction, the most the crush can compact"})
+      .Include(&O::material, pd::GrainMaterialTable())
       .Add("case", &O::loading_case,
            {.doc = "loading case: \"uniaxial\", \"triaxial\", \"ratio:L\" or 12 plate rates (null = absent)",
             .type = ParamType::kAny})
@@ -141,25 +79,14 @@ PdSetup Setup(const Json& p) {
   PdSetup s;
   s.options = PdParams().Read(p);
   const PdStageOptions& o = s.options;
-  if (auto msg = o.grain.Validate()) throw UserError(*msg);
-  s.material.bulk_modulus_Pa = o.youngs_modulus_Pa / (3.0 * (1.0 - 2.0 * o.poisson_ratio));
-  s.material.shear_modulus_Pa = o.youngs_modulus_Pa / (2.0 * (1.0 + o.poisson_ratio));
-  s.material.yield_stress_Pa = o.yield_stress_Pa;
-  s.material.critical_stretch = o.critical_stretch.value_or(0.0);
-  s.material.dilatation = o.dilatation;
-  s.material.stabilization = o.stabilization;
-  s.material.bonded_repulsion_ratio = o.bonded_repulsion_ratio;
-  if (o.crush_pressure_Pa) {
-    s.material.crush_pressure_Pa = *o.crush_pressure_Pa;
-    s.material.crush_hardening_Pa = o.crush_hardening_Pa;
-    s.material.porosity = o.porosity;
-  }
+  if (auto msg = o.material.Validate()) throw UserError(*msg);
+  s.material = o.material.Material();
   s.run = o.run;
   s.run.loading = ParseLoadingCase(o.loading_case, "case");
   if (auto msg = s.run.Validate()) throw UserError(*msg);
-  if (o.crush_pressure_Pa && *o.crush_pressure_Pa >= o.run.pressure_cap_Pa) {
+  if (o.material.crush_pressure_Pa && *o.material.crush_pressure_Pa >= o.run.pressure_cap_Pa) {
     std::ostringstream m;
-    m << "crush_pressure_Pa: " << *o.crush_pressure_Pa << " is not below pressure_cap_Pa " << o.run.pressure_cap_Pa
+    m << "crush_pressure_Pa: " << *o.material.crush_pressure_Pa << " is not below pressure_cap_Pa " << o.run.pressure_cap_Pa
       << ": loading stops at the cap, so the pores would never start to close";
     throw UserError(m.str());
   }
@@ -203,7 +130,7 @@ class PlateConfinementStage final : public engine::StageKind {
 
   Json Run(engine::StageContext& ctx) const override {
     const PdSetup s = Setup(ctx.params);
-    const pd::Grain grain = pd::BuildGrain(s.options.grain);
+    const pd::Grain grain = pd::BuildGrain(s.options.material.grain);
     pd::PlateRunOptions run = s.run;
     run.threads = ctx.threads;
     std::ostringstream hello;
@@ -224,7 +151,7 @@ class PlateConfinementStage final : public engine::StageKind {
     PlateCurves curves;
     curves.case_name = run.loading.name;
     curves.source = "pd";
-    curves.SetMaterial(grain.radius_m, s.options.youngs_modulus_Pa, s.options.poisson_ratio);
+    curves.SetMaterial(grain.radius_m, s.options.material.youngs_modulus_Pa, s.options.material.poisson_ratio);
     curves.present = run.loading.present;
     for (int a = 0; a < kPlates; ++a) curves.rate[a] = run.loading.present[a] ? run.loading.rate[a] : 0.0;
     curves.distance_m = r.plate_distance_m;
@@ -261,12 +188,12 @@ class PlateConfinementStage final : public engine::StageKind {
     out.DeclarePointSet({"final_nodes", "nodes/position_m",
                          {"nodes/displacement_m", "nodes/damage", "nodes/dilatation", "nodes/volume_m3"},
                          static_cast<double>(r.steps)});
-    out.SetAttribute("", "density_kg_per_m3", s.options.density_kg_per_m3);
+    out.SetAttribute("", "density_kg_per_m3", s.options.material.density_kg_per_m3);
     out.SetAttribute("", "yield_stress_Pa", s.material.yield_stress_Pa);
     out.SetAttribute("", "spacing_m", grain.spacing_m);
     out.SetAttribute("", "horizon_m", grain.horizon_m);
-    out.SetAttribute("", "node_set", pd::ToString(s.options.grain.node_set));
-    out.SetAttribute("", "nodes_across", static_cast<std::int64_t>(s.options.grain.nodes_across));
+    out.SetAttribute("", "node_set", pd::ToString(s.options.material.grain.node_set));
+    out.SetAttribute("", "nodes_across", static_cast<std::int64_t>(s.options.material.grain.nodes_across));
 
     int valid = 0;
     for (bool b : r.valid) valid += b ? 1 : 0;

@@ -17,6 +17,7 @@
 #include "mpdem/engine/random.h"
 #include "mpdem/validate/compaction.h"
 #include "mpdem/validate/compare.h"
+#include "mpdem/validate/packing.h"
 #include "vector_pow.h"
 #include "stages.h"
 
@@ -98,22 +99,9 @@ std::optional<std::string> CheckLawObject(const Json& object) {
   return ReadLawObject(object, law);
 }
 
-// Fill fraction = N V / (pi R_die^2 H) with H = 2 aspect R_die  =>  R_die^3 = N V/(2 pi aspect fill).
-double DerivedDieRadius(int grains, double radius_m, double aspect_ratio, double fill_fraction) {
-  const double volume = grains * 4.0 / 3.0 * kPi * radius_m * radius_m * radius_m;
-  return std::cbrt(volume / (2.0 * kPi * aspect_ratio * fill_fraction));
-}
-
-// validate.die_compaction's parameters: the packing's, then the kernel's (dem::Options) and
-// the protocol's (dem::CompactionOptions), whose member initialisers are the defaults.
+// validate.die_compaction's parameters: the kernel's (dem::Options) and the protocol's
+// (dem::CompactionOptions), whose member initialisers are the defaults; the packing is an input.
 struct DieCompactionParams {
-  int grains = 2000;
-  double radius_m = 5e-4;
-  double polydispersity = 0.0;
-  std::optional<double> die_radius_m;  // nullopt: derived from grains, fill and aspect ratio
-  double aspect_ratio = 1.0;
-  double fill_fraction = 0.45;
-  std::uint64_t seed = 1;
   dem::CompactionOptions compaction;
   dem::Options dem;
   // S of the contact memory; null: dem::Options' default for seed and variational. The plastic
@@ -127,19 +115,6 @@ const engine::ParamTable<DieCompactionParams>& DieCompactionTable() {
   using C = dem::CompactionOptions;
   using D = dem::Options;
   static const auto* table = &(*new engine::ParamTable<O>)
-      .Add("grains", &O::grains, {.unit = "1", .minimum = 1, .doc = "number of grains"})
-      .Add("radius_m", &O::radius_m, {.unit = "m", .minimum = 0.0, .exclusive_minimum = true, .doc = "mean grain radius"})
-      .Add("polydispersity", &O::polydispersity,
-           {.unit = "1", .minimum = 0.0, .maximum = 0.5, .doc = "radii uniform in R (1 +- polydispersity)"})
-      .Add("die_radius_m", &O::die_radius_m,
-           {.unit = "m", .minimum = 0.0, .exclusive_minimum = true,
-            .doc = "die radius; null: derived from grains, fill_fraction and aspect_ratio"})
-      .Add("aspect_ratio", &O::aspect_ratio,
-           {.unit = "1", .minimum = 0.0, .exclusive_minimum = true,
-            .doc = "loose column height / die diameter when die_radius_m is null"})
-      .Add("fill_fraction", &O::fill_fraction,
-           {.unit = "1", .minimum = 0.05, .maximum = 0.55, .doc = "solid fraction of the loose column"})
-      .Add("seed", &O::seed, {.unit = "1", .minimum = 0, .doc = "random seed of the packing"})
       .Add("max_axial_stress_Pa", &O::compaction, &C::max_axial_stress_Pa,
            {.unit = "Pa", .minimum = 0.0, .exclusive_minimum = true, .doc = "target ram stress"})
       .Add("unload", &O::compaction, &C::unload, {.doc = "unload to zero ram force after the peak"})
@@ -205,11 +180,13 @@ class DieCompactionStage final : public engine::StageKind {
   // 6: the plastic law (its pair term with the fitted unloading; no contact memory S, whose
   //    parameter is null by default); S = 1 gives the strain itself exactly (results otherwise
   //    as 5).
-  int version() const override { return 6; }
+  // 7: the packing is the input `packing` (validate.packing) instead of parameters of its own
+  //    (results as 6 for the same packing).
+  int version() const override { return 7; }
   std::string doc() const override {
-    return "DEM die compaction with the multipoint law: random loose packing in a cylindrical die, "
-           "ram loading to max_axial_stress_Pa and unloading; time series of stresses and density, "
-           "snapshots of grains.";
+    return "DEM die compaction with the multipoint law: the loose packing of input `packing` in its "
+           "cylindrical die, ram loading to max_axial_stress_Pa and unloading; time series of stresses "
+           "and density, snapshots of grains.";
   }
   std::vector<ParamSpec> params() const override { return DieCompactionTable().Specs(); }
   std::vector<InputSpec> inputs() const override {
@@ -218,17 +195,14 @@ class DieCompactionStage final : public engine::StageKind {
     law.required = false;
     law.kinds = {"calibrate.multipoint_fit"};
     law.doc = "fitted law parameters (summary.parameters, summary.law)";
-    return {law};
+    InputSpec packing;
+    packing.role = "packing";
+    packing.kinds = {"validate.packing"};
+    packing.doc = "the loose packing: grain centres and radii, die radius, column height";
+    return {packing, law};
   }
   std::optional<std::string> Check(const Json& params) const override {
-    if (auto m = CheckLawObject(params.at("law_parameters"))) return m;
-    const int grains = params.at("grains").get<int>();
-    const double r = params.at("radius_m").get<double>();
-    const double r_max = r * (1.0 + params.at("polydispersity").get<double>());
-    if (!params.at("die_radius_m").is_null() && !(params.at("die_radius_m").get<double>() > 2.0 * r_max))
-      return "die_radius_m: must exceed one grain diameter (" + std::to_string(2.0 * r_max) + " m)";
-    (void)grains;
-    return std::nullopt;
+    return CheckLawObject(params.at("law_parameters"));
   }
   Json Run(engine::StageContext& ctx) const override;
 };
@@ -252,24 +226,12 @@ Json DieCompactionStage::Run(engine::StageContext& ctx) const {
                       ") unloads along its fitted pair term and takes no S; leave it null");
     options.unloading_stiffness_ratio = *p.unloading_stiffness_ratio;
   }
-  const int grains = p.grains;
-  const double radius = p.radius_m;
-  const double die_radius =
-      p.die_radius_m.value_or(DerivedDieRadius(grains, radius, p.aspect_ratio, p.fill_fraction));
+  const engine::InputArtifact* packing_input = ctx.Input("packing");
+  if (!packing_input) throw TaskError("validate.die_compaction: input `packing` is missing");
+  const dem::Packing packing = ReadPacking(*packing_input);
+  const int grains = static_cast<int>(packing.radius_m.size());
+  const double die_radius = packing.die_radius_m;
   std::vector<std::string> warnings;
-  // Fewer than 12 grain radii from axis to wall (under 12 grain diameters across): the
-  // layers ordered by the wall are then a large share of the column.
-  constexpr double kMinDieRadiusInGrainRadii = 12.0;
-  if (die_radius < kMinDieRadiusInGrainRadii * radius) {
-    std::ostringstream m;
-    m << "die radius is " << std::setprecision(3) << die_radius / radius << " grain radii (fewer than "
-      << kMinDieRadiusInGrainRadii << "): wall layers lower the density";
-    warnings.push_back(m.str());
-  }
-  dem::Packing packing =
-      dem::RandomLoosePacking(grains, radius, p.polydispersity, die_radius, p.fill_fraction, p.seed);
-  if (packing.max_overlap_strain > 1e-3)
-    warnings.push_back("initial packing keeps overlaps up to strain " + std::to_string(packing.max_overlap_strain));
   dem::Walls walls;
   walls.cylinder_radius_m = die_radius;
   walls.bottom_z_m = 0.0;
@@ -326,6 +288,7 @@ Json DieCompactionStage::Run(engine::StageContext& ctx) const {
   a.SetAttribute("kinetic_energy_J", "meaning", std::string("with the scaled masses (mass_scaling)"));
   a.SetAttribute("", "die_radius_m", die_radius);
   a.SetAttribute("", "initial_height_m", packing.height_m);
+  a.SetAttribute("", "packing_key", packing_input->key);
   a.SetAttribute("", "mass_scaling", system.options().mass_scaling);
   a.SetAttribute("", "law_variant", law::ToString(law.variant));
   for (std::size_t k = 0; k < s.snapshots.size(); ++k) {
@@ -374,6 +337,7 @@ Json DieCompactionStage::Run(engine::StageContext& ctx) const {
   summary["max_contact_strain"] = s.max_contact_strain;
   summary["mass_scaling"] = system.options().mass_scaling;
   summary["die_radius_m"] = die_radius;
+  summary["packing_key"] = packing_input->key;
   {
     Json l{{"source", law_source}, {"variant", law::ToString(law.variant)}};
     auto fields = law::ParameterFields(law.parameters);
@@ -739,6 +703,7 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
 }
 
 void RegisterDemStages(engine::Registry& registry, engine::BenchRegistry& benches) {
+  registry.Register(MakePackingStage());
   registry.Register(MakeDieCompactionStage());
   registry.Register(MakeCompareStage());
   benches.Register({"dem", "DEM kernel on a dense packing: --grains N --steps S --threads T [--json] [--write-lammps FILE]",

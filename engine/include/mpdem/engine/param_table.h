@@ -25,6 +25,7 @@
 // reader and writer.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <functional>
 #include <limits>
@@ -88,6 +89,20 @@ class ParamTable {
     return *this;
   }
 
+  // Every row of `sub` (a table over a struct member of Options) as a row of this table, except
+  // those named in `except`: parameters that several stages share are declared once, in the
+  // sub-struct's table. Defaults come from this table's Options{} (its member initialiser of
+  // `outer` may differ from the sub-struct's own defaults).
+  template <class Sub>
+  ParamTable& Include(Sub Options::*outer, const ParamTable<Sub>& sub, const std::vector<std::string>& except = {}) {
+    for (const auto& row : sub.rows_) {
+      if (std::find(except.begin(), except.end(), row.spec.name) != except.end()) continue;
+      rows_.push_back({row.spec, [outer, write = row.write](const Options& o) { return write(o.*outer); },
+                       [outer, read = row.read](const Json& j, Options& o) { read(j, o.*outer); }});
+    }
+    return *this;
+  }
+
   // The schema, with defaults from a default-constructed Options.
   std::vector<ParamSpec> Specs() const {
     const Options defaults{};
@@ -117,6 +132,8 @@ class ParamTable {
   }
 
  private:
+  template <class>
+  friend class ParamTable;
   struct Row {
     ParamSpec spec;
     std::function<Json(const Options&)> write;

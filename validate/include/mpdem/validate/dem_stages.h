@@ -1,4 +1,4 @@
-// Stage kinds validate.die_compaction and validate.compare and the `mpdem bench dem` command
+// Stage kinds validate.packing, validate.die_compaction and validate.compare and the `mpdem bench dem` command
 // (registered by RegisterDemStages). Exposed so tests can run a stage with an in-memory
 // ArtifactWriter.
 #pragma once
@@ -13,6 +13,7 @@
 
 namespace mpdem::validate {
 
+std::unique_ptr<engine::StageKind> MakePackingStage();  // validate.packing (src/dem/packing_stage.cpp)
 std::unique_ptr<engine::StageKind> MakeDieCompactionStage();
 std::unique_ptr<engine::StageKind> MakeCompareStage();
 
