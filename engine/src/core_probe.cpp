@@ -95,6 +95,7 @@ std::string AllowedCpus() {
 Json CoreProbe::ToJson() const {
   Json j{{"cpu", cpu}, {"allowed_cpus", allowed_cpus}, {"scalar_add_ns", scalar_add_ns}};
   j["vector_fma_ns"] = vector_fma_ns > 0 ? Json(vector_fma_ns) : Json(nullptr);
+  j["cpu_kind"] = kind.ToJson();
   return j;
 }
 
@@ -117,6 +118,7 @@ CoreProbe ProbeCore() {
   probe.scalar_add_ns = scalar;
   probe.vector_fma_ns = vector < 1e300 ? vector : 0.0;
   probe.cpu = sched_getcpu();
+  probe.kind = DescribeCpu(probe.cpu);
   return probe;
 }
 

@@ -113,6 +113,13 @@ def pick(kernel, peer, n):
         if not peer and "peer" not in r and r.get("threads") == n:
             return r
     raise SystemExit("side_by_side.sh: missing measurement %s %s %d" % (kernel, peer, n))
+# Where the figures come from: the kind of CPU and the SIMD variant of each kernel.
+for kernel in ("pd", "dem"):
+    r = next((r for r in rows if r["kernel"] == kernel and "peer" not in r), None)
+    if r is not None:
+        print("%s kernel: %s, SIMD variant %s" % (kernel.upper(), r.get("cpu_kind", "unknown CPU"),
+                                                  r.get("simd_variant", "unknown")))
+print()
 print("| kernel | mpdem | LAMMPS | mpdem faster by |")
 print("|---|---|---|---|")
 for n in (1, 2):

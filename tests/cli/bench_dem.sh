@@ -19,6 +19,21 @@ jq -e '.ns_per_particle_step_by_pass.law > 0 and .ns_per_particle_step_by_pass.p
 # (the side-by-side script pins mpdem and LAMMPS to the same CPU and reports it).
 jq -e '.core.scalar_add_ns > 0 and .core.cpu >= 0 and (.core.allowed_cpus | length) > 0' out \
   > /dev/null || fail "bench dem: core probe"
+# Every figure names where it comes from: the kind of CPU (as /proc/cpuinfo gives it) and the
+# kernel's SIMD variant in use, which MPDEM_SIMD lowers.
+expect_eq "$(grep -m1 '^cpu family' /proc/cpuinfo | sed 's/.*: //')" "$(jq .core.cpu_kind.family out)" "core.cpu_kind.family"
+expect_eq "$(grep -m1 '^model name' /proc/cpuinfo | sed 's/.*: //')" "$(jq -r .core.cpu_kind.model_name out)" "core.cpu_kind.model_name"
+jq -e '(.cpu_kind | test("family [0-9]+ model [0-9]+")) and (.simd_variant | IN("avx512", "avx2", "scalar"))' out \
+  > /dev/null || fail "bench dem: cpu_kind and simd_variant"
+if grep -qw avx2 /proc/cpuinfo; then
+  expect_exit 0 env MPDEM_SIMD=avx2 "$MPDEM" bench dem --grains 500 --steps 2 --json
+  expect_eq '"avx2"' "$(jq .simd_variant out)" "simd_variant with MPDEM_SIMD=avx2"
+fi
+expect_exit 0 env MPDEM_SIMD=baseline "$MPDEM" bench dem --grains 500 --steps 2 --json
+expect_eq '"scalar"' "$(jq .simd_variant out)" "simd_variant with MPDEM_SIMD=baseline"
+expect_exit 0 "$MPDEM" bench pd --json
+jq -e '(.cpu_kind | test("family [0-9]+ model [0-9]+")) and (.simd_variant | length > 0)' out \
+  > /dev/null || fail "bench pd: cpu_kind and simd_variant"
 # The heap in transparent huge pages (engine UseHugePageHeap) unless MPDEM_HUGE_PAGES=0.
 jq -e '.huge_page_heap | type == "boolean"' out > /dev/null || fail "bench dem: huge_page_heap"
 expect_exit 0 env MPDEM_HUGE_PAGES=0 "$MPDEM" bench dem --grains 500 --steps 2 --json

@@ -84,6 +84,9 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
                          {"peak_rss_bytes", engine::PeakRssBytes()},
                          {"threads", threads},
                          {"core", core.ToJson()},
+                         // The PD kernel has one build for every CPU (no per-ISA clones).
+                         {"simd_variant", "baseline x86-64 (one build)"},
+                         {"cpu_kind", core.kind.Summary()},
                          {"huge_page_heap", engine::HugePageHeapInUse()},
                          {"node_set", node_set},
                          {"influence", influence},
@@ -94,7 +97,7 @@ int RunBench(const std::vector<std::string>& args, std::ostream& out) {
   if (json)
     out << result.dump() << "\n";
   else
-    out << "pd force evaluation: " << grain.nodes << " nodes, " << grain.bonds() << " bonds, "
+    out << "pd force evaluation (" << core.kind.Summary() << "): " << grain.nodes << " nodes, " << grain.bonds() << " bonds, "
         << threads << " thread(s): " << per_node << " ns per node-step, " << per_bond
         << " ns per bond (both passes)\n";
   return std::isfinite(checksum) ? 0 : 1;

@@ -689,13 +689,18 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
            {"array_bytes_per_grain", static_cast<double>(system.MemoryBytes()) / grains},
            {"neighbour_rebuilds", system.rebuilds() - 1},
            {"pow_backend", dem::VectorPowBackend()},
+           // The kernel's variant in use (MPDEM_SIMD may lower it; "scalar" is the baseline
+           // x86-64 clone) and the kind of CPU: a figure names where it comes from.
+           {"simd_variant", dem::VectorPowBackend()},
+           {"cpu_kind", core.kind.Summary()},
            {"core", core.ToJson()},
            {"huge_page_heap", engine::HugePageHeapInUse()},
            {"die_radius_m", b.walls.cylinder_radius_m},
            {"ram_z_m", b.walls.ram_z_m}};
     out << j.dump() << "\n";
   } else {
-    out << "dem (" << law_name << " law): " << grains << " grains, " << m.contacts << " contacts (coordination " << m.coordination
+    out << "dem (" << law_name << " law, SIMD variant " << dem::VectorPowBackend() << ", " << core.kind.Summary()
+        << "): " << grains << " grains, " << m.contacts << " contacts (coordination " << m.coordination
         << "), " << steps << " steps, " << threads << " threads: " << ns << " ns per particle-step, peak RSS "
         << rss << " bytes (" << static_cast<double>(system.MemoryBytes()) / grains << " array bytes per grain)\n";
   }

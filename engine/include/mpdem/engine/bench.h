@@ -45,12 +45,26 @@ std::int64_t PeakRssBytes();
 // What the core a bench runs on delivers now (engine/src/core_probe.cpp says why: a shared
 // VM's cores differ by the load of their hardware siblings). The bench commands report it
 // beside their timings.
+// The kind of CPU (engine/src/cpu_description.cpp): /proc/cpuinfo's model, family and model
+// numbers and vector extensions of CPU `cpu` (-1: the first), and the cache sizes (0: unknown).
+struct CpuDescription {
+  std::string model_name, vendor;
+  int family = -1, model = -1;
+  bool avx2 = false, avx512f = false;
+  std::int64_t l1d_bytes = 0, l2_bytes = 0, l3_bytes = 0;
+  std::string cache_source;  // where the sizes come from ("sysfs", "cpuid ..."), empty: unknown
+  Json ToJson() const;
+  std::string Summary() const;  // one line: "AMD EPYC (family 26 model 2, AVX-512, L1d 48 KiB, ...)"
+};
+CpuDescription DescribeCpu(int cpu = -1);
+
 struct CoreProbe {
   int cpu = -1;              // the CPU the probe ended on (sched_getcpu)
   std::string allowed_cpus;  // the process's affinity, e.g. "0" when pinned, "0-1" when not
   double scalar_add_ns = 0;  // per dependent scalar addition (latency)
   double vector_fma_ns = 0;  // per 256-bit FMA, 12 independent chains (throughput); 0: no AVX2/FMA
-  Json ToJson() const;       // vector_fma_ns null when not measured
+  CpuDescription kind;       // of the CPU the probe ended on
+  Json ToJson() const;       // vector_fma_ns null when not measured; the kind under "cpu_kind"
 };
 CoreProbe ProbeCore();
 
