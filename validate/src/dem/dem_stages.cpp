@@ -688,9 +688,8 @@ int RunDemBench(const std::vector<std::string>& args, std::ostream& out) {
            {"peak_rss_bytes", rss},
            {"array_bytes_per_grain", static_cast<double>(system.MemoryBytes()) / grains},
            {"neighbour_rebuilds", system.rebuilds() - 1},
-           {"pow_backend", dem::VectorPowBackend()},
-           // The kernel's variant in use (MPDEM_SIMD may lower it; "scalar" is the baseline
-           // x86-64 clone) and the kind of CPU: a figure names where it comes from.
+           // The kernel's variant in use, its pow's included (MPDEM_SIMD may lower it; "scalar"
+           // is the baseline x86-64 clone) and the kind of CPU: a figure names where it comes from.
            {"simd_variant", dem::VectorPowBackend()},
            {"cpu_kind", core.kind.Summary()},
            {"core", core.ToJson()},

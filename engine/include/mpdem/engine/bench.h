@@ -42,9 +42,6 @@ double MeasureNanosecondsPerCall(const std::string& name, const std::function<vo
 // Peak resident set size of this process (bytes), from getrusage.
 std::int64_t PeakRssBytes();
 
-// What the core a bench runs on delivers now (engine/src/core_probe.cpp says why: a shared
-// VM's cores differ by the load of their hardware siblings). The bench commands report it
-// beside their timings.
 // The kind of CPU (engine/src/cpu_description.cpp): /proc/cpuinfo's model, family and model
 // numbers and vector extensions of CPU `cpu` (-1: the first), and the cache sizes (0: unknown).
 struct CpuDescription {
@@ -58,6 +55,9 @@ struct CpuDescription {
 };
 CpuDescription DescribeCpu(int cpu = -1);
 
+// What the core a bench runs on delivers now (engine/src/core_probe.cpp says why: a shared
+// VM's cores differ by the load of their hardware siblings). The bench commands report it
+// beside their timings.
 struct CoreProbe {
   int cpu = -1;              // the CPU the probe ended on (sched_getcpu)
   std::string allowed_cpus;  // the process's affinity, e.g. "0" when pinned, "0-1" when not
