@@ -18,6 +18,8 @@
 # rank on the same CPU, round r on CPU (r - 1) mod nproc, so that every core is measured;
 # two threads bound one per core as mpirun binds two ranks. The table adds the one-thread
 # ratio per core with what the core delivered (`core.vector_fma_ns`, engine/src/core_probe.cpp).
+# On a CPU with AVX-512 the DEM rounds also run the AVX2 variant (MPDEM_SIMD=avx2) beside the
+# same LAMMPS runs, and the table has its rows too.
 # Prints one markdown table; --json FILE also writes every raw measurement as JSON lines.
 set -euo pipefail
 exe=${1:?usage: side_by_side.sh MPDEM_EXE [--quick] [--rounds N] [--json FILE]}
@@ -132,25 +134,33 @@ def spread(values, fmt):
     v = sorted(values)
     med = statistics.median(v)
     return fmt % med if len(v) == 1 else (fmt + " (%s–%s)") % (med, fmt % v[0], fmt % v[-1])
-def dem_rounds(n):
-    # mpdem's and LAMMPS's DEM measurements at n threads / ranks, by round
+variants = []  # the DEM's SIMD variants measured: the default first, then MPDEM_SIMD=avx2 if run
+for r in rows:
+    if r["kernel"] == "dem" and "peer" not in r and r.get("simd_variant") not in variants:
+        variants.append(r.get("simd_variant"))
+def dem_rounds(n, variant=None):
+    # mpdem's (of one SIMD variant, the default's if None) and LAMMPS's DEM measurements at n
+    # threads / ranks, by round
+    variant = variant or variants[0]
     dem = [r for r in rows if r["kernel"] == "dem"]
-    return ({r["round"]: r for r in dem if "peer" not in r and r.get("threads") == n},
+    return ({r["round"]: r for r in dem if "peer" not in r and r.get("threads") == n and r.get("simd_variant") == variant},
             {r["round"]: r for r in dem if "peer" in r and r["ranks"] == n})
-for n in (1, 2):
-    ours, peer = dem_rounds(n)
-    rounds = sorted(set(ours) & set(peer))
-    if not rounds:
-        raise SystemExit("side_by_side.sh: missing DEM measurement at %d thread(s) / rank(s)" % n)
-    m, l = ours[rounds[0]], peer[rounds[0]]
-    mem = l.get("max_rank_memory_MB")
-    ratios = [peer[k]["ns_per_particle_step"] / ours[k]["ns_per_particle_step"] for k in rounds]
-    print("| DEM, %d grains (coordination %.2f), %d thread(s) / rank(s), %d round(s) | %s ns/particle-step, %.0f B/grain | %s ns/particle-step%s | %s× |"
-          % (m["grains"], m["coordination"], n, len(rounds),
-             spread([ours[k]["ns_per_particle_step"] for k in rounds], "%.0f"), m["array_bytes_per_grain"],
-             spread([peer[k]["ns_per_particle_step"] for k in rounds], "%.0f"),
-             (", %.0f B/grain" % (mem * 1e6 * n / l["grains"])) if mem else "",
-             spread(ratios, "%.2f")))
+for variant in variants:
+    for n in (1, 2):
+        ours, peer = dem_rounds(n, variant)
+        rounds = sorted(set(ours) & set(peer))
+        if not rounds:
+            raise SystemExit("side_by_side.sh: missing DEM measurement at %d thread(s) / rank(s)" % n)
+        m, l = ours[rounds[0]], peer[rounds[0]]
+        mem = l.get("max_rank_memory_MB")
+        ratios = [peer[k]["ns_per_particle_step"] / ours[k]["ns_per_particle_step"] for k in rounds]
+        print("| DEM%s, %d grains (coordination %.2f), %d thread(s) / rank(s), %d round(s) | %s ns/particle-step, %.0f B/grain | %s ns/particle-step%s | %s× |"
+              % ("" if variant == variants[0] else " (SIMD variant %s)" % variant,
+                 m["grains"], m["coordination"], n, len(rounds),
+                 spread([ours[k]["ns_per_particle_step"] for k in rounds], "%.0f"), m["array_bytes_per_grain"],
+                 spread([peer[k]["ns_per_particle_step"] for k in rounds], "%.0f"),
+                 (", %.0f B/grain" % (mem * 1e6 * n / l["grains"])) if mem else "",
+                 spread(ratios, "%.2f")))
 # One thread per core: the rounds on each CPU, the ratio there and what the core delivered.
 ours1, peer1 = dem_rounds(1)
 per_core = []

@@ -68,4 +68,14 @@ for round in 1 2; do
     "round $round: the one-rank LAMMPS run on CPU $cpu"
 done
 contains "$WORK/table" "CPU $last_cpu: 1 round(s)"
+# On a CPU whose default DEM variant is AVX-512 each round also measures the AVX2 variant at one
+# and two threads beside the same LAMMPS runs, and the table reports it.
+default_variant=$(jq -rs 'map(select(.kernel == "dem" and .threads == 1))[0].simd_variant' "$WORK/raw.jsonl")
+avx2_runs=$(jq -s 'map(select(.kernel == "dem" and .simd_variant == "avx2")) | length' "$WORK/raw.jsonl")
+if [ "$default_variant" = avx512 ]; then
+  expect_eq 4 "$avx2_runs" "AVX2 runs in 2 rounds at 1 and 2 threads"
+  contains "$WORK/table" "| DEM (SIMD variant avx2), 2000 grains"
+else
+  expect_eq 0 "$avx2_runs" "no extra AVX2 runs when the default variant is $default_variant"
+fi
 pass "bench dem"

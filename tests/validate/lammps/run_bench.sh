@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Side-by-side benchmark: mpdem's DEM kernel vs LAMMPS gran/hertz/history on the same packing.
 # Usage: tests/validate/lammps/run_bench.sh MPDEM_EXE GRAINS STEPS [CPU]
-# Prints one JSON line per run: mpdem at 1 and 2 threads, LAMMPS at 1 and 2 MPI ranks.
+# Prints one JSON line per run: mpdem at 1 and 2 threads, LAMMPS at 1 and 2 MPI ranks; on a CPU
+# whose default variant is AVX-512, also mpdem's AVX2 variant (MPDEM_SIMD=avx2) at 1 and 2 threads,
+# in the same round beside the same LAMMPS runs.
 #
 # Both codes run on the same cores (tests/bench/pinning.sh): the one-thread run and the one-rank
 # run on CPU (default 0, the core `mpirun -np 1` binds its rank to), the two-thread run with its
@@ -16,6 +18,12 @@ work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
 on_cores 1 "$cpu" "$exe" bench dem --grains "$grains" --steps "$steps" --threads 1 --json \
   --write-lammps "$work/bench.data" | tee "$work/mpdem_1.json"
 on_cores 2 "$cpu" "$exe" bench dem --grains "$grains" --steps "$steps" --threads 2 --json
+variant=$(python3 -c "import json;print(json.load(open('$work/mpdem_1.json'))['simd_variant'])")
+if [ "$variant" = avx512 ]; then
+  for t in 1 2; do
+    on_cores "$t" "$cpu" env MPDEM_SIMD=avx2 "$exe" bench dem --grains "$grains" --steps "$steps" --threads "$t" --json
+  done
+fi
 rdie=$(python3 -c "import json;print(json.load(open('$work/mpdem_1.json'))['die_radius_m'])")
 ztop=$(python3 -c "import json;print(json.load(open('$work/mpdem_1.json'))['ram_z_m'])")
 for np in 1 2; do
