@@ -32,6 +32,8 @@ CREATE TABLE IF NOT EXISTS tasks(
 CREATE INDEX IF NOT EXISTS tasks_by_stage ON tasks(stage, recorded_at);
 CREATE TABLE IF NOT EXISTS claims(key TEXT PRIMARY KEY, pid INTEGER NOT NULL, host TEXT NOT NULL,
   start REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS children(parent TEXT NOT NULL, evaluation INTEGER NOT NULL, child TEXT NOT NULL,
+  label TEXT NOT NULL, evaluation_values TEXT, PRIMARY KEY(parent, evaluation, child));
 CREATE TABLE IF NOT EXISTS runs(run_id TEXT PRIMARY KEY, manifest TEXT, started REAL,
   finished REAL, status TEXT, tasks TEXT);
 )sql";
@@ -457,6 +459,50 @@ void Cache::UpdateIdentity(const std::string& key, long long size, const std::st
     throw;
   }
 }
+
+void Cache::RecordChildren(const std::string& parent, const std::vector<ChildRecord>& rows, bool replace) {
+  Begin(true);
+  try {
+    if (replace) {
+      Stmt d(db_, "DELETE FROM children WHERE parent = ?");
+      d.Bind(1, parent);
+      d.Step();
+    }
+    Stmt s(db_, "INSERT OR REPLACE INTO children(parent, evaluation, child, label, evaluation_values) VALUES (?, ?, ?, ?, ?)");
+    for (const auto& r : rows) {
+      s.Bind(1, parent).Bind(2, static_cast<long long>(r.evaluation)).Bind(3, r.child).Bind(4, r.label);
+      s.Bind(5, r.values.dump());
+      s.Step();
+      s.Reset();
+    }
+    Commit();
+  } catch (...) {
+    Rollback();
+    throw;
+  }
+}
+
+namespace {
+std::vector<ChildRecord> ReadChildren(sqlite3* db, const std::string& where, const std::string& value) {
+  Stmt s(db, "SELECT parent, evaluation, child, label, evaluation_values FROM children WHERE " + where +
+                 " = ? ORDER BY parent, evaluation, rowid");
+  s.Bind(1, value);
+  std::vector<ChildRecord> out;
+  while (s.Step()) {
+    ChildRecord r;
+    r.parent = s.Text(0);
+    r.evaluation = static_cast<int>(s.Int(1));
+    r.child = s.Text(2);
+    r.label = s.Text(3);
+    r.values = ParseOr(s.Text(4), Json::object());
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+}  // namespace
+
+std::vector<ChildRecord> Cache::Children(const std::string& parent) { return ReadChildren(db_, "parent", parent); }
+std::vector<ChildRecord> Cache::ParentsOf(const std::string& child) { return ReadChildren(db_, "child", child); }
 
 void Cache::RecordRun(const RunRecord& run) {
   Begin(true);

@@ -46,6 +46,14 @@ struct ClaimInfo {
   double start = 0.0;
 };
 
+// A task of a sub-pipeline evaluation, recorded under the task that asked for it.
+struct ChildRecord {
+  std::string parent;
+  int evaluation = 0;
+  std::string child, label;
+  Json values = Json::object();  // the evaluation's placeholder values
+};
+
 struct RunRecord {
   std::string run_id, manifest, status;
   double started = 0.0, finished = 0.0;
@@ -100,6 +108,14 @@ class Cache {
   // SQLite's integrity check of the index: "" when it is sound, else what it found (the first
   // lines). Never throws for a damaged index.
   std::string IntegrityProblems();
+
+  // Records children of a parent; `replace` first forgets the parent's earlier ones (a parent
+  // computed again records its evaluations anew).
+  void RecordChildren(const std::string& parent, const std::vector<ChildRecord>& rows, bool replace);
+  // The recorded children of a parent, by evaluation, in the order recorded.
+  std::vector<ChildRecord> Children(const std::string& parent);
+  // The rows that name `child` (which tasks evaluated it).
+  std::vector<ChildRecord> ParentsOf(const std::string& child);
 
   void RecordRun(const RunRecord& run);
   std::vector<RunRecord> Runs();

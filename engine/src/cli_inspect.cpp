@@ -77,6 +77,20 @@ Json ShowJson(Cache& cache, const TaskRecord& r) {
             {"files", files}, {"file_sha256", r.file_sha256}, {"data_sha256", r.data_sha256},
             {"provenance", r.provenance}, {"seconds", r.seconds}};
   if (!r.error.empty()) j["error"] = r.error;
+  // Sub-pipeline evaluations (docs/design.md §7.8): the tasks this one evaluated, and the
+  // tasks that evaluated this one.
+  Json children = Json::array(), parents = Json::array();
+  for (const ChildRecord& c : cache.Children(r.key)) {
+    const auto rec = cache.Find(c.child);
+    children.push_back({{"evaluation", c.evaluation}, {"values", c.values}, {"key", c.child}, {"label", c.label},
+                        {"status", rec ? rec->status : "missing"}});
+  }
+  for (const ChildRecord& c : cache.ParentsOf(r.key)) {
+    const auto rec = cache.Find(c.parent);
+    parents.push_back({{"evaluation", c.evaluation}, {"key", c.parent}, {"label", rec ? rec->label : "?"}});
+  }
+  j["children"] = children;
+  j["evaluated_by"] = parents;
   return j;
 }
 
@@ -98,6 +112,21 @@ int DoShow(const std::string& cache_dir, const std::string& what, bool json) {
   std::cout << "  params       " << r.params.dump() << "\n"
             << "  inputs       " << r.inputs.dump() << "\n"
             << "  summary      " << r.summary.dump() << "\n";
+  for (const auto& p : j["evaluated_by"])
+    std::cout << "  evaluated by " << p["label"].get<std::string>() << " " << ShortKey(p["key"]) << ", evaluation "
+              << p["evaluation"] << "\n";
+  if (!j["children"].empty()) {
+    std::cout << "  children     " << j["children"].size() << " tasks of sub-pipeline evaluations:\n";
+    int shown = -1;
+    for (const auto& c : j["children"]) {
+      if (c["evaluation"].get<int>() != shown) {
+        shown = c["evaluation"];
+        std::cout << "    evaluation " << shown << " " << c["values"].dump() << "\n";
+      }
+      std::cout << "      " << c["status"].get<std::string>() << "  " << ShortKey(c["key"]) << "  "
+                << c["label"].get<std::string>() << "\n";
+    }
+  }
   if (r.provenance.contains("code_version"))
     std::cout << "  provenance   " << r.provenance.value("code_version", "") << " on " << r.provenance.value("host", "")
               << ", " << r.provenance.value("start", "") << ", " << FormatSeconds(r.provenance.value("wall_seconds", 0.0))

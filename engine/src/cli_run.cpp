@@ -63,6 +63,14 @@ class Progress final : public RunObserver {
     if (!st.error.empty()) line += ": " + st.error;
     std::cerr << line << "\n";
   }
+  void OnChildFinished(const Task& task, const TaskRunStatus& st) override {
+    if (st.status == "cached" || quiet_) return;
+    ClearLine();
+    std::string line = "mpdem:   " + st.status + " " + task.label + " " + ShortKey(task.key);
+    if (st.status == "computed" || st.status == "failed") line += " (" + FormatSeconds(st.seconds) + ")";
+    if (!st.error.empty()) line += ": " + st.error;
+    std::cerr << line << "\n";
+  }
   void OnTick(int done, int total, const std::vector<std::string>& running, int slots,
               double elapsed) override {
     if (quiet_ || !tty_) return;
@@ -102,6 +110,20 @@ class Progress final : public RunObserver {
   std::chrono::steady_clock::time_point last_{};
 };
 
+// ", sub-pipelines: N tasks (a computed, b cached, c failed)" when the run's tasks have children.
+std::string ChildCounts(const RunResult& result) {
+  if (result.children.empty()) return "";
+  std::map<std::string, int> counts;
+  for (const auto& c : result.children) ++counts[c.status];
+  std::string out = "; sub-pipelines: " + std::to_string(result.children.size()) + " tasks (";
+  bool first = true;
+  for (const auto& [status, n] : counts) {
+    out += (first ? "" : ", ") + std::to_string(n) + " " + status;
+    first = false;
+  }
+  return out + ")";
+}
+
 int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int jobs, int threads_per_task,
           double timeout_s, bool force, bool json, bool quiet, const std::string& lock_option) {
   if (auto status = mpi.StartOrServe(registry)) return *status;  // worker ranks serve and return
@@ -127,7 +149,8 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
     if (level == "progress") {
       char* end = nullptr;
       const double f = std::strtod(message.c_str(), &end);
-      if (end != message.c_str()) progress.OnTaskProgress(job.index, f);
+      if (end != message.c_str() && job.index < static_cast<int>(plan.tasks.size()))
+        progress.OnTaskProgress(job.index, f);  // the ETA counts the plan's own tasks
       return;
     }
     if (quiet && level != "warning") return;
@@ -137,6 +160,7 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
   auto executor = mpi.active() ? mpi.MakeExecutor(timeout_s, eo.log) : MakeLocalExecutor(eo);
   RunOptions ro;
   ro.force = force;
+  ro.registry = &registry;
   ro.threads_per_task = threads_per_task > 0   ? threads_per_task
                         : mpi.active()           ? mpi.DefaultThreadsPerTask()
                                                  : std::max(1, AvailableCores() / jobs);
@@ -162,11 +186,20 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
       if (!st.error.empty()) t["error"] = st.error;
       tasks.push_back(t);
     }
+    Json children = Json::array();
+    for (const auto& c : result.children) {
+      Json j = {{"parent", c.parent_key}, {"parent_label", c.parent_label}, {"evaluation", c.evaluation},
+                {"values", c.values}, {"label", c.record.label}, {"key", c.record.key}, {"status", c.status},
+                {"seconds", c.seconds}};
+      if (!c.error.empty()) j["error"] = c.error;
+      children.push_back(j);
+    }
     Json summary = {{"status", result.status == "ok" ? "ok" : "failed"},
                     {"run_id", result.run_id},
                     {"lock", lock_error.empty() ? Json(fs::absolute(lock_path).string()) : Json(nullptr)},
                     {"seconds", result.seconds},
-                    {"tasks", tasks}};
+                    {"tasks", tasks},
+                    {"children", children}};
     if (!result.error.empty() || !lock_error.empty())
       summary["error"] = result.error.empty() ? lock_error : result.error;
     std::cout << summary.dump() << "\n";
@@ -176,7 +209,7 @@ int DoRun(const Registry& registry, MpiRunSupport& mpi, const PlanArgs& a, int j
   if (!quiet || result.status != "ok")
     std::cerr << "mpdem: " << result.status << ": " << plan.tasks.size() << " tasks, " << counts["computed"]
               << " computed, " << counts["cached"] << " cached, " << counts["failed"] << " failed, "
-              << counts["skipped"] << " skipped in " << FormatSeconds(result.seconds)
+              << counts["skipped"] << " skipped" << ChildCounts(result) << " in " << FormatSeconds(result.seconds)
               << (lock_error.empty() ? "; lock " + lock_path.string() : std::string("; no lock written")) << "\n";
   return result.status == "ok" ? 0 : 1;
 }
@@ -219,6 +252,68 @@ Json Explain(const Task& t, const Plan& plan, Cache* cache) {
   if (out.size() == 1) out.push_back("no resolved field differs (the earlier record " +
                                      std::string(prev->status == "failed" ? "failed" : "is missing its artifact") + ")");
   return out;
+}
+
+// What `plan --explain` says of a task's sub-pipeline evaluations (docs/design.md §7.8): those
+// its kind declares, planned now (each child cached or to compute), and those an earlier run
+// of the task recorded (evaluations decided while it ran, such as an optimiser's steps, are
+// known no other way). Lines for the text form; `json` gets {"known", "recorded"}.
+std::vector<std::string> ExplainChildren(const Registry& registry, const Task& t, const Plan& plan, Cache* cache,
+                                         Json& json) {
+  std::vector<std::string> lines;
+  auto is_cached = [&](const std::string& key) {
+    if (!cache) return false;
+    for (const auto& r : cache->FindOk({key}))
+      if (StatArtifact(cache->ArtifactFile(r), nullptr)) return true;
+    return false;
+  };
+  Json known = Json::array();
+  int evaluation = 0;
+  for (const SubpipelineDecl& sub : t.stage_kind->Subpipelines(t.params)) {
+    int cached = 0, to_compute = 0;
+    for (const Json& values : sub.evaluations) {
+      const Plan p = PlanEvaluation(registry, sub.fragment, values, plan.manifest_display, "", "",
+                                    plan.manifest_path.parent_path());
+      Json children = Json::array();
+      std::string line = "  e" + std::to_string(evaluation) + " " + values.dump() + ":";
+      for (Task c : p.tasks) {
+        MakeChildOf(c, t, evaluation);
+        const bool hit = is_cached(c.key);
+        (hit ? cached : to_compute)++;
+        children.push_back({{"label", c.label}, {"key", c.key}, {"cached", hit}});
+        line += std::string(" ") + (hit ? "cached " : "compute ") + c.label + " " + ShortKey(c.key) + ";";
+      }
+      line.pop_back();
+      known.push_back({{"evaluation", evaluation}, {"values", values}, {"tasks", children}});
+      if (evaluation < 20) lines.push_back(line);
+      ++evaluation;
+    }
+    if (evaluation > 20) lines.push_back("  ... " + std::to_string(evaluation - 20) + " more evaluations");
+    lines.insert(lines.begin(), "sub-pipeline evaluations known before the run (parameter " + sub.param + "): " +
+                                    std::to_string(sub.evaluations.size()) + ", their tasks " +
+                                    std::to_string(cached) + " cached, " + std::to_string(to_compute) + " to compute");
+  }
+  Json recorded = Json::array();
+  if (cache) {
+    std::map<std::string, int> counts;
+    std::set<int> evaluations;
+    for (const ChildRecord& c : cache->Children(t.key)) {
+      const std::string status = is_cached(c.child) ? "cached" : cache->Find(c.child) ? "failed" : "missing";
+      ++counts[status];
+      evaluations.insert(c.evaluation);
+      recorded.push_back({{"evaluation", c.evaluation}, {"values", c.values}, {"label", c.label}, {"key", c.child},
+                          {"status", status}});
+    }
+    if (!recorded.empty())
+      lines.push_back("recorded by an earlier run of this task (evaluations decided while it ran included): " +
+                      std::to_string(evaluations.size()) + " evaluations, " + std::to_string(recorded.size()) +
+                      " tasks: " + std::to_string(counts["cached"]) + " cached, " + std::to_string(counts["failed"]) +
+                      " failed, " + std::to_string(counts["missing"]) + " missing");
+    else if (!known.empty())
+      lines.push_back("no earlier run of this task recorded evaluations (those decided while it runs are not known before)");
+  }
+  if (!known.empty() || !recorded.empty()) json = {{"known", known}, {"recorded", recorded}};
+  return lines;
 }
 
 std::string DotEscape(const std::string& s) {
@@ -264,6 +359,11 @@ int DoPlan(const Registry& registry, const PlanArgs& a, bool json, bool dot, boo
                 {"key", t.key}, {"cached", cached.count(t.key) > 0}, {"params", t.lock_params},
                 {"inputs", t.InputKeys(plan.tasks)}, {"depends_on", deps}, {"coords", t.coords}};
       if (explain && !cached.count(t.key)) j["explain"] = Explain(t, plan, cache.get());
+      if (explain) {
+        Json children;
+        ExplainChildren(registry, t, plan, cache.get(), children);
+        if (!children.is_null()) j["children"] = children;
+      }
       tasks.push_back(j);
     }
     std::cout << Json{{"manifest", plan.manifest_path.string()}, {"pipeline", plan.pipeline},
@@ -280,6 +380,11 @@ int DoPlan(const Registry& registry, const PlanArgs& a, bool json, bool dot, boo
               << " v" << t.version << ")\n";
     if (explain && !c)
       for (const auto& line : Explain(t, plan, cache.get())) std::cout << "             " << line.get<std::string>() << "\n";
+    if (explain) {
+      Json children;
+      for (const auto& line : ExplainChildren(registry, t, plan, cache.get(), children))
+        std::cout << "             " << line << "\n";
+    }
   }
   return 0;
 }

@@ -45,6 +45,19 @@ struct TaskOutcome {
 Json TaskOutcomeToJson(const TaskOutcome& outcome);
 TaskOutcome TaskOutcomeFromJson(const Json& j, int index);
 
+// Sub-pipeline evaluations a running task asks for (StageContext::Evaluate): the executor
+// hands the request to the scheduler (Executor::TakeRequests), which plans and runs them and
+// answers with one EvaluationResult each (Executor::Reply). Wire form of a request:
+// {"fragment": F, "values": [V, ...]}; of a reply: [EvaluationResultToJson, ...].
+struct SubpipelineRequest {
+  int index = -1;  // the asking task's scheduler index
+  Json request;
+};
+Json EvaluationResultToJson(const EvaluationResult& result);
+EvaluationResult EvaluationResultFromJson(const Json& j);
+Json InputArtifactToJson(const InputArtifact& a);
+InputArtifact InputArtifactFromJson(const Json& j);
+
 // Log lines a running task emits (level, message), forwarded by the executor.
 using TaskLogSink = std::function<void(const TaskJob& job, const std::string& level,
                                        const std::string& message)>;
@@ -54,6 +67,14 @@ class Executor {
   virtual ~Executor() = default;
   virtual int slots() const = 0;    // tasks it can run at once
   virtual int running() const = 0;  // tasks started and not yet returned
+  // Of those, the ones computing: a task waiting for its sub-pipeline evaluations lends its
+  // slot to them (the scheduler starts tasks while active() < slots()).
+  virtual int active() const { return running(); }
+  // Requests of running tasks for sub-pipeline evaluations that arrived since the last call
+  // (Wait returns early when one arrives). The task waits until Reply.
+  virtual std::vector<SubpipelineRequest> TakeRequests() { return {}; }
+  // Answers the request of the running task `index` (ignored when it is no longer running).
+  virtual void Reply(int /*index*/, const Json& /*reply*/) {}
   virtual void Start(TaskJob job) = 0;
   // Waits up to timeout_s for tasks to finish; returns those that did (maybe none).
   virtual std::vector<TaskOutcome> Wait(double timeout_s) = 0;
@@ -65,7 +86,8 @@ class Executor {
 // (a mismatch: ok = false, bad_inputs), sets the OpenMP thread budget, calls StageKind::Run,
 // publishes the artifact with the data digest of each input as consumed in its provenance.
 // Never throws: failures come back as ok = false.
-TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log);
+// `subpipelines` serves StageContext::Evaluate (null: the task cannot evaluate any).
+TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log, SubpipelineRunner* subpipelines = nullptr);
 
 struct LocalExecutorOptions {
   int slots = 1;

@@ -20,31 +20,52 @@ fs::path DefaultLockPath(const fs::path& manifest) {
   return manifest.parent_path() / (manifest.stem().string() + ".lock.json");
 }
 
+namespace {
+// A task of the lock: what identifies it, its status, and its digests and summary when it has
+// a result.
+Json LockEntry(const std::string& stage, const std::string& label, const std::string& kind, int version,
+               const std::string& key, const Json& params, const Json& inputs, const std::string& status,
+               const TaskRecord& record) {
+  const bool have = status == "computed" || status == "cached";
+  return {{"stage", stage},
+          {"label", label},
+          {"kind", kind},
+          {"version", version},
+          {"key", key},
+          {"params", params},
+          {"inputs", inputs},
+          {"status", status},
+          {"file_sha256", have ? Json(record.file_sha256) : Json(nullptr)},
+          {"data_sha256", have ? Json(record.data_sha256) : Json(nullptr)},
+          {"summary", have ? record.summary : Json(nullptr)}};
+}
+}  // namespace
+
 Json BuildLock(const Plan& plan, const RunResult& result) {
   Json tasks = Json::array();
   Json headline = Json::object();
   for (std::size_t i = 0; i < plan.tasks.size(); ++i) {
     const Task& t = plan.tasks[i];
     const TaskRunStatus& st = result.tasks[i];
-    const bool have = st.status == "computed" || st.status == "cached";
-    Json summary = have ? st.record.summary : Json(nullptr);
-    tasks.push_back({{"stage", t.stage},
-                     {"label", t.label},
-                     {"kind", t.kind},
-                     {"version", t.version},
-                     {"key", t.key},
-                     {"params", t.lock_params},
-                     {"inputs", t.InputKeys(plan.tasks)},
-                     {"status", st.status},
-                     {"file_sha256", have ? Json(st.record.file_sha256) : Json(nullptr)},
-                     {"data_sha256", have ? Json(st.record.data_sha256) : Json(nullptr)},
-                     {"summary", summary}});
+    tasks.push_back(LockEntry(t.stage, t.label, t.kind, t.version, t.key, t.lock_params, t.InputKeys(plan.tasks),
+                              st.status, st.record));
+    const Json& summary = tasks.back()["summary"];
     if (summary.is_object()) {
       Json h = Json::object();
       if (summary.contains("parameters")) h["parameters"] = summary["parameters"];
       if (summary.contains("metrics")) h["metrics"] = summary["metrics"];
       if (!h.empty()) headline[t.label] = h;
     }
+  }
+  Json children = Json::array();
+  for (const ChildTaskStatus& c : result.children) {
+    const TaskRecord& r = c.record;
+    Json entry = LockEntry(r.stage, r.label, r.kind, r.version, r.key, r.params, r.inputs, c.status, r);
+    entry["parent"] = c.parent_key;
+    entry["parent_label"] = c.parent_label;
+    entry["evaluation"] = c.evaluation;
+    entry["values"] = c.values;
+    children.push_back(entry);
   }
   const std::time_t now = std::time(nullptr);
   std::tm tm{};
@@ -61,6 +82,7 @@ Json BuildLock(const Plan& plan, const RunResult& result) {
           {"created", created},
           {"options", {{"set", plan.options.sets}, {"stage", plan.options.stages}}},
           {"tasks", tasks},
+          {"children", children},
           {"headline", headline},
           {"tolerance", {{"relative", kDefaultLockRelativeTolerance}}}};
 }

@@ -5,6 +5,8 @@
 //  "run_id", "status", "created", "options": {"set": [...], "stage": [...]},
 //  "tasks": [{"stage", "label", "kind", "version", "key", "params", "inputs", "status",
 //             "file_sha256", "data_sha256", "summary"}],
+//  "children": [{"parent": KEY, "parent_label", "evaluation": N, "values": {VAR: value}, and
+//                the fields of a task}]   (sub-pipeline tasks, docs/design.md §7.8)
 //  "headline": {LABEL: {"parameters": {...}, "metrics": {...}}},
 //  "tolerance": {"relative": 1e-6}}
 // kFile params appear as {"path": ABS, "sha256": HASH}; inputs as {role: key | [keys]}.

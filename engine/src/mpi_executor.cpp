@@ -204,28 +204,6 @@ void AbandonSends(std::vector<std::unique_ptr<PendingSend>>& pending) {
   pending.clear();
 }
 
-Json InputToJson(const InputArtifact& a) {
-  return {{"key", a.key},       {"stage", a.stage},     {"label", a.label},
-          {"kind", a.kind},     {"version", a.version}, {"file", a.file.string()},
-          {"params", a.params}, {"summary", a.summary}, {"file_sha256", a.file_sha256},
-          {"data_sha256", a.data_sha256}};
-}
-
-InputArtifact InputFromJson(const Json& j) {
-  InputArtifact a;
-  a.key = j.at("key").get<std::string>();
-  a.stage = j.at("stage").get<std::string>();
-  a.label = j.at("label").get<std::string>();
-  a.kind = j.at("kind").get<std::string>();
-  a.version = j.at("version").get<int>();
-  a.file = j.at("file").get<std::string>();
-  a.params = j.at("params");
-  a.summary = j.at("summary");
-  a.file_sha256 = j.at("file_sha256").get<std::string>();
-  a.data_sha256 = j.at("data_sha256").get<std::string>();
-  return a;
-}
-
 }  // namespace
 
 // ------------------------------------------------------------------------------ wire format
@@ -234,7 +212,7 @@ Json TaskJobToJson(const TaskJob& job) {
   Json inputs = Json::object();
   for (const auto& [role, list] : job.inputs) {
     Json arr = Json::array();
-    for (const auto& a : list) arr.push_back(InputToJson(a));
+    for (const auto& a : list) arr.push_back(InputArtifactToJson(a));
     inputs[role] = arr;
   }
   return {{"index", job.index},
@@ -271,7 +249,7 @@ TaskJob TaskJobFromJson(const Json& j, const Registry& registry) {
   job.lock_params = j.at("lock_params");
   job.input_keys = j.at("input_keys");
   for (const auto& [role, arr] : j.at("inputs").items())
-    for (const auto& a : arr) job.inputs[role].push_back(InputFromJson(a));
+    for (const auto& a : arr) job.inputs[role].push_back(InputArtifactFromJson(a));
   job.threads = j.at("threads").get<int>();
   job.cache_dir = j.at("cache_dir").get<std::string>();
   return job;

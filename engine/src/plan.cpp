@@ -1,6 +1,7 @@
 #include "plan.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <functional>
@@ -106,12 +107,15 @@ struct Context {
   const Registry& registry;
   std::string display;
   fs::path base_dir;
+  std::string prefix;  // a fragment's JSON path in its manifest ("" for a manifest)
+  std::string note;    // a fragment's task and evaluation, appended to every message
   std::map<std::string, std::string> file_hash;  // absolute path -> content SHA-256
   std::map<std::pair<std::string, std::string>, std::string> set_origin;  // (stage, param) -> "--set ..."
   std::set<std::string> sweep_emptied_by_set;  // stages whose every swept param got a --set
 
   [[noreturn]] void Fail(const std::string& json_path, const std::string& why) const {
-    throw UserError(display + ": " + ShortPath(json_path) + ": " + Capped(why));
+    const std::string path = prefix.empty() ? json_path : json_path.empty() ? prefix : prefix + "." + json_path;
+    throw UserError(display + ": " + ShortPath(path) + ": " + Capped(why) + (note.empty() ? "" : " (" + note + ")"));
   }
   // Where a parameter value came from: the manifest path or the --set option.
   std::string Where(const std::string& stage, const std::string& param) const {
@@ -423,10 +427,106 @@ Plan BuildPlan(const Registry& registry, const fs::path& manifest, const PlanOpt
   return plan;
 }
 
+namespace {
+
+bool IsPlaceholderName(const std::string& name) {
+  if (name.empty() || !(std::isalpha(static_cast<unsigned char>(name[0])) || name[0] == '_')) return false;
+  for (char c : name)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_')) return false;
+  return true;
+}
+
+// Substitutes placeholders (see SubstituteFragment); fail(path, why) does not return.
+Json Substitute(const Json& fragment, const Json& values,
+                const std::function<void(const std::string&, const std::string&)>& fail) {
+  if (!fragment.is_object()) fail("(root)", "expected a fragment {\"stages\": {...}}, got " + TypeName(fragment));
+  if (!values.is_object()) fail("(root)", "an evaluation's values must be an object {VAR: value}, got " + TypeName(values));
+  for (auto it = values.begin(); it != values.end(); ++it)
+    if (!IsPlaceholderName(it.key()))
+      fail("(values)", Quoted(it.key()) + " is not a placeholder name ([A-Za-z_][A-Za-z0-9_]*)");
+  std::set<std::string> used;
+  std::function<Json(const Json&, const std::string&)> walk = [&](const Json& v, const std::string& path) -> Json {
+    if (v.is_string()) {
+      const std::string& text = v.get_ref<const std::string&>();
+      const auto at = text.find("${");
+      if (at == std::string::npos) return v;
+      const std::string name = text.size() > 3 && at == 0 && text.back() == '}' ? text.substr(2, text.size() - 3) : "";
+      if (name.empty() || name.find_first_of("${}") != std::string::npos)
+        fail(path, Quoted(text) + ": a placeholder stands for a whole value, written \"${VAR}\"");
+      if (!IsPlaceholderName(name)) fail(path, Quoted(name) + " is not a placeholder name ([A-Za-z_][A-Za-z0-9_]*)");
+      if (!values.contains(name)) {
+        std::vector<std::string> names;
+        for (auto it = values.begin(); it != values.end(); ++it) names.push_back(it.key());
+        fail(path, "placeholder ${" + name + "} has no value" + Suggest(name, names) +
+                       (names.empty() ? " (the evaluation gives none)" : " (the evaluation gives: " + Join(names, ", ") + ")"));
+      }
+      used.insert(name);
+      return values[name];
+    }
+    if (v.is_object()) {
+      Json out = Json::object();
+      for (auto it = v.begin(); it != v.end(); ++it) {
+        if (it.key().find("${") != std::string::npos)
+          fail(path.empty() ? it.key() : path + "." + it.key(), "placeholders stand for values, not for names");
+        out[it.key()] = walk(it.value(), path.empty() ? it.key() : path + "." + it.key());
+      }
+      return out;
+    }
+    if (v.is_array()) {
+      Json out = Json::array();
+      for (std::size_t i = 0; i < v.size(); ++i) out.push_back(walk(v[i], path + "[" + std::to_string(i) + "]"));
+      return out;
+    }
+    return v;
+  };
+  Json out = walk(fragment, "");
+  for (auto it = values.begin(); it != values.end(); ++it)
+    if (!used.count(it.key())) fail("(values)", "value " + it.key() + " given, but the fragment has no placeholder ${" + it.key() + "}");
+  return out;
+}
+
+Plan BuildPlanIn(Context& ctx, const Json& manifest_in, const PlanOptions& options);
+
+}  // namespace
+
+void MakeChildOf(Task& child, const Task& parent, int evaluation) {
+  child.stage = parent.stage + "/" + child.stage;
+  child.label = parent.label + "/e" + std::to_string(evaluation) + "/" + child.label;
+}
+
+Json SubstituteFragment(const Json& fragment, const Json& values) {
+  return Substitute(fragment, values, [](const std::string& path, const std::string& why) {
+    throw UserError(ShortPath(path) + ": " + Capped(why));
+  });
+}
+
+Plan PlanEvaluation(const Registry& registry, const Json& fragment, const Json& values, const std::string& display,
+                    const std::string& where, const std::string& note, const fs::path& base_dir) {
+  Context ctx{registry, display, base_dir, where, note, {}, {}, {}};
+  const Json doc = Substitute(fragment, values, [&](const std::string& path, const std::string& why) {
+    if (path == "(values)") ctx.Fail("", why);
+    ctx.Fail(path, why);
+  });
+  if (doc.contains("pipeline")) ctx.Fail("pipeline", "a fragment has no pipeline name (it runs inside one)");
+  Plan plan = BuildPlanIn(ctx, doc, PlanOptions{});
+  plan.manifest_display = display;
+  plan.manifest_path = base_dir / display;
+  return plan;
+}
+
 Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
                        const std::string& display, const fs::path& base_dir,
                        const PlanOptions& options) {
-  Context ctx{registry, display, base_dir, {}, {}, {}};
+  Context ctx{registry, display, base_dir, "", "", {}, {}, {}};
+  return BuildPlanIn(ctx, manifest_in, options);
+}
+
+namespace {
+
+Plan BuildPlanIn(Context& ctx, const Json& manifest_in, const PlanOptions& options) {
+  const Registry& registry = ctx.registry;
+  const std::string& display = ctx.display;
+  const fs::path& base_dir = ctx.base_dir;
   Json manifest = manifest_in;
   if (!manifest.is_object()) ctx.Fail("(root)", "expected an object, got " + TypeName(manifest));
   for (auto it = manifest.begin(); it != manifest.end(); ++it)
@@ -776,6 +876,15 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
           ctx.Fail(ctx.Where(name, first), rest + suffix);
         ctx.Fail("stages." + name + ".params", msg + suffix);
       }
+      // Declared sub-pipelines: each known evaluation planned now, so that a malformed
+      // fragment stops the run before anything is written.
+      for (const SubpipelineDecl& sub : d.kind->Subpipelines(t.params))
+        for (std::size_t e = 0; e < sub.evaluations.size(); ++e)
+          PlanEvaluation(registry, sub.fragment, sub.evaluations[e], display,
+                         (ctx.prefix.empty() ? "" : ctx.prefix + ".") + ctx.Where(name, sub.param),
+                         "sub-pipeline of task " + t.label + ", evaluation " + std::to_string(e) +
+                             (ctx.note.empty() ? "" : "; " + ctx.note),
+                         base_dir);
       t.key = TaskKey(t.kind, t.version, key_params, t.InputKeys(plan.tasks), &t.key_document);
       d.task_indices.push_back(static_cast<int>(plan.tasks.size()));
       plan.tasks.push_back(std::move(t));
@@ -783,5 +892,7 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest_in,
   }
   return plan;
 }
+
+}  // namespace
 
 }  // namespace mpdem::engine

@@ -63,6 +63,26 @@ Plan BuildPlanFromJson(const Registry& registry, const Json& manifest,
 std::string TaskKey(const std::string& kind, int version, const Json& key_params,
                     const Json& input_keys, std::string* key_document = nullptr);
 
+// One evaluation of a sub-pipeline fragment (docs/design.md §7.8), planned as
+// BuildPlanFromJson plans a manifest: the values substituted for the fragment's "${VAR}"
+// placeholders, then the same checks, expansion and keys. A message reads
+// "display: WHERE.JSON.PATH: why (NOTE)", WHERE being the fragment's JSON path in its
+// manifest ("stages.scan.params.pipeline") and NOTE naming the task and evaluation. Throws
+// UserError.
+Plan PlanEvaluation(const Registry& registry, const Json& fragment, const Json& values,
+                    const std::string& display, const std::string& where, const std::string& note,
+                    const std::filesystem::path& base_dir);
+
+// A task of evaluation `evaluation` of a sub-pipeline as a child of `parent`: stage
+// "PARENT_STAGE/STAGE", label "PARENT_LABEL/eN/LABEL" (its key is its own: a child equal to
+// a top-level task is that task).
+void MakeChildOf(Task& child, const Task& parent, int evaluation);
+
+// The fragment with an evaluation's values in place of its placeholders. Throws UserError
+// "PATH: why" (PATH inside the fragment) for a placeholder without a value, a value no
+// placeholder uses, a "${" inside a longer string, or a name that is not [A-Za-z_][A-Za-z0-9_]*.
+Json SubstituteFragment(const Json& fragment, const Json& values);
+
 // Levenshtein-nearest candidate, or "" when nothing is close (for "did you mean").
 std::string NearestName(const std::string& name, const std::vector<std::string>& candidates);
 

@@ -239,6 +239,7 @@ int DoReproduce(const Registry& registry, const std::string& lock_path,
     auto executor = MakeLocalExecutor(eo);
     RunOptions ro;
     ro.force = true;
+    ro.registry = &registry;
     ro.threads_per_task = threads > 0 ? threads : std::max(1, AvailableCores() / jobs);
     WarnIfOversubscribed(jobs, ro.threads_per_task);
     result = RunPlan(runnable, cache, *executor, ro, nullptr);

@@ -65,6 +65,7 @@ Results LoadResults(const Registry& registry, const fs::path& path, const Result
   eo.slots = std::max(1, options.jobs);
   auto executor = MakeLocalExecutor(eo);
   RunOptions ro;
+  ro.registry = &registry;
   cpu_set_t set;
   int cores = 1;
   if (sched_getaffinity(0, sizeof set, &set) == 0) cores = std::max(1, CPU_COUNT(&set));

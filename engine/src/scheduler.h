@@ -15,6 +15,8 @@ struct RunOptions {
   int threads_per_task = 1;  // OpenMP budget handed to each task
   bool force = false;        // recompute every task of the plan, cached or not
   double claim_poll_s = 0.1; // how often a task claimed by another process is re-checked
+  // Plans the sub-pipeline evaluations tasks ask for (null: they fail as invalid).
+  const Registry* registry = nullptr;
 };
 
 struct TaskRunStatus {
@@ -24,10 +26,27 @@ struct TaskRunStatus {
   TaskRecord record;  // filled for computed, cached and failed tasks
 };
 
+// A task of a sub-pipeline evaluation (docs/design.md §7.8): one row per (parent, evaluation,
+// task). From this run, or from the index for a parent the run took from the cache.
+struct ChildTaskStatus {
+  std::string parent_key, parent_label;
+  int evaluation = 0;   // the parent's evaluations are numbered from 0 in the order asked for
+  Json values;          // the evaluation's placeholder values
+  // This run: computed, cached, failed, skipped. Recorded: cached, failed, missing (no record).
+  std::string status;
+  double seconds = 0.0;
+  std::string error;
+  // The task: its record where there is one, else what identifies it (key, stage, label,
+  // kind, version, params, inputs; a missing one: key and label).
+  TaskRecord record;
+};
+
 struct RunResult {
   std::string run_id;
   std::string status;  // "ok", "failed", "interrupted"
   std::vector<TaskRunStatus> tasks;  // parallel to Plan::tasks
+  // The children of the plan's tasks, each parent's in evaluation order, depth first.
+  std::vector<ChildTaskStatus> children;
   double seconds = 0.0;
   // Why the run stopped before its tasks were done when the cache could not be written
   // (e.g. "cache index ...: no space left on device"); "" otherwise. The status is then "failed".
@@ -40,6 +59,8 @@ class RunObserver {
   virtual ~RunObserver() = default;
   virtual void OnTaskStarted(int /*index*/, const Task& /*task*/) {}
   virtual void OnTaskFinished(int /*index*/, const Task& /*task*/, const TaskRunStatus& /*status*/) {}
+  // A task of a sub-pipeline evaluation finished (its label names the parent and evaluation).
+  virtual void OnChildFinished(const Task& /*task*/, const TaskRunStatus& /*status*/) {}
   // slots: how many tasks the executor runs at once now.
   virtual void OnTick(int /*done*/, int /*total*/, const std::vector<std::string>& /*running*/,
                       int /*slots*/, double /*elapsed_s*/) {}

@@ -69,13 +69,66 @@ TaskOutcome TaskOutcomeFromJson(const Json& j, int index) {
   return o;
 }
 
+Json InputArtifactToJson(const InputArtifact& a) {
+  return {{"key", a.key},       {"stage", a.stage},     {"label", a.label},
+          {"kind", a.kind},     {"version", a.version}, {"file", a.file.string()},
+          {"params", a.params}, {"summary", a.summary}, {"file_sha256", a.file_sha256},
+          {"data_sha256", a.data_sha256}};
+}
+
+InputArtifact InputArtifactFromJson(const Json& j) {
+  InputArtifact a;
+  a.key = j.at("key").get<std::string>();
+  a.stage = j.at("stage").get<std::string>();
+  a.label = j.at("label").get<std::string>();
+  a.kind = j.at("kind").get<std::string>();
+  a.version = j.at("version").get<int>();
+  a.file = j.at("file").get<std::string>();
+  a.params = j.at("params");
+  a.summary = j.at("summary");
+  a.file_sha256 = j.at("file_sha256").get<std::string>();
+  a.data_sha256 = j.at("data_sha256").get<std::string>();
+  return a;
+}
+
+namespace {
+constexpr std::pair<EvaluationResult::Status, const char*> kEvaluationStatusNames[] = {
+    {EvaluationResult::Status::kOk, "ok"},
+    {EvaluationResult::Status::kFailed, "failed"},
+    {EvaluationResult::Status::kInvalid, "invalid"}};
+}  // namespace
+
+Json EvaluationResultToJson(const EvaluationResult& r) {
+  Json stages = Json::object();
+  for (const auto& [stage, list] : r.stages) {
+    Json arr = Json::array();
+    for (const auto& a : list) arr.push_back(InputArtifactToJson(a));
+    stages[stage] = arr;
+  }
+  std::string status;
+  for (const auto& [s, name] : kEvaluationStatusNames)
+    if (s == r.status) status = name;
+  return {{"status", status}, {"error", r.error}, {"stages", stages}};
+}
+
+EvaluationResult EvaluationResultFromJson(const Json& j) {
+  EvaluationResult r;
+  const std::string status = j.at("status").get<std::string>();
+  for (const auto& [s, name] : kEvaluationStatusNames)
+    if (status == name) r.status = s;
+  r.error = j.at("error").get<std::string>();
+  for (auto it = j.at("stages").begin(); it != j.at("stages").end(); ++it)
+    for (const auto& a : it.value()) r.stages[it.key()].push_back(InputArtifactFromJson(a));
+  return r;
+}
+
 void Logger::Progress(double fraction) const {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.6g", fraction);
   sink_("progress", buf);
 }
 
-TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log) {
+TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log, SubpipelineRunner* subpipelines) {
   TaskOutcome out;
   out.index = job.index;
   const auto start_wall = std::chrono::system_clock::now();
@@ -120,7 +173,7 @@ TaskOutcome RunTaskJob(const TaskJob& job, const TaskLogSink& log) {
       if (log) log(job, level, message);
     });
     ArtifactWriter artifact;
-    StageContext ctx{job.params, job.inputs, job.threads, job.key, job.label, logger, artifact};
+    StageContext ctx{job.params, job.inputs, job.threads, job.key, job.label, logger, artifact, subpipelines};
     Json summary = job.kind->Run(ctx);
     if (summary.is_null()) summary = Json::object();
     MergeWarnings(summary, warnings);

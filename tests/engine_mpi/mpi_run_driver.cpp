@@ -77,6 +77,7 @@ int main(int argc, char** argv) {
     auto executor = mpi.active() ? mpi.MakeExecutor(0.0, nullptr) : MakeLocalExecutor(eo);
     RunOptions ro;
     ro.threads_per_task = threads;
+    ro.registry = &registry;
     const RunResult r = RunPlan(plan, cache, *executor, ro, nullptr);
     executor.reset();
     Json tasks = Json::array();

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "mpdem/engine/artifact.h"
+#include "mpdem/engine/error.h"
 
 namespace mpdem::engine {
 
@@ -78,6 +79,51 @@ class Logger {
   std::function<void(const std::string&, const std::string&)> sink_;
 };
 
+// Sub-pipelines (docs/design.md §7.8): a stage's run may evaluate manifest fragments, each
+// evaluation with its own values for the fragment's placeholders. A fragment is an object
+// {"stages": {NAME: {kind, params, inputs, sweep}}} as in a manifest; any string value that is
+// exactly "${VAR}" stands for the evaluation's value of VAR (any JSON value). Every
+// evaluation is planned by the same planner as a manifest (the same keys: an evaluation equal
+// to an earlier one, or to a top-level task, is taken from the cache) and its tasks run
+// through the run's scheduler and executor, within its -j, as children of the calling task.
+struct EvaluationResult {
+  enum class Status {
+    kOk,       // every task of the evaluation computed or cached
+    kFailed,   // a task failed (its error, a crash, a timeout) or was skipped after one
+    kInvalid,  // the fragment did not plan with these values (a value out of bounds, ...)
+  };
+  Status status = Status::kFailed;
+  std::string error;  // kFailed, kInvalid: what, naming the task
+  // The artifacts of the evaluation's tasks by fragment stage name, in plan order (kOk: all).
+  std::map<std::string, std::vector<InputArtifact>> stages;
+  bool ok() const { return status == Status::kOk; }
+  // The single task of a fragment stage; nullptr when absent (or not ok).
+  const InputArtifact* Task(const std::string& stage) const {
+    auto it = stages.find(stage);
+    return it == stages.end() || it->second.empty() ? nullptr : &it->second.front();
+  }
+};
+
+// What the engine gives a running task to evaluate sub-pipelines with (StageContext).
+class SubpipelineRunner {
+ public:
+  virtual ~SubpipelineRunner() = default;
+  // Evaluates `fragment` once per element of `values` ({VAR: value} each); returns the
+  // results in the order of `values`, whatever order they finished in. Independent
+  // evaluations run in parallel. A failed evaluation is a result, never an exception; throws
+  // TaskError only when the run cannot evaluate at all (it is stopping).
+  virtual std::vector<EvaluationResult> Evaluate(const Json& fragment, const std::vector<Json>& values) = 0;
+};
+
+// The fragment a stage kind will evaluate, declared from its resolved parameters
+// (StageKind::Subpipelines) so that the planner checks it before anything runs, and `plan
+// --explain` can say which evaluations are cached.
+struct SubpipelineDecl {
+  std::string param;            // the parameter holding the fragment (for messages: its JSON path)
+  Json fragment;                // as written, with placeholders
+  std::vector<Json> evaluations;  // values known before the run (at least one: checked)
+};
+
 struct StageContext {
   const Json& params;  // fully resolved: defaults filled, kFile values as absolute paths
   const std::map<std::string, std::vector<InputArtifact>>& inputs;  // by role
@@ -86,6 +132,13 @@ struct StageContext {
   std::string label;     // this task's label
   const Logger& log;
   ArtifactWriter& artifact;
+  SubpipelineRunner* subpipelines = nullptr;  // null where the task runs outside a scheduler
+
+  // Evaluates sub-pipelines (SubpipelineRunner::Evaluate); TaskError when none can run here.
+  std::vector<EvaluationResult> Evaluate(const Json& fragment, const std::vector<Json>& values) const {
+    if (!subpipelines) throw TaskError(label + ": sub-pipelines cannot run here (no scheduler)");
+    return subpipelines->Evaluate(fragment, values);
+  }
 
   // Convenience: the single artifact of a many = false role, or nullptr if absent.
   const InputArtifact* Input(const std::string& role) const {
@@ -108,6 +161,10 @@ class StageKind {
   // inner structure of a kObject). Return a message whose first word is the offending
   // parameter's name (or dotted sub-path: "bounds.A"); the engine prefixes the JSON path.
   virtual std::optional<std::string> Check(const Json& /*params*/) const { return std::nullopt; }
+  // The sub-pipelines Run evaluates (StageContext::Evaluate), from resolved params: each
+  // fragment is planned with each known evaluation before anything runs (a malformed
+  // fragment, an unknown placeholder or kind, is a user error naming its JSON path).
+  virtual std::vector<SubpipelineDecl> Subpipelines(const Json& /*params*/) const { return {}; }
   // Runs the task: write arrays into ctx.artifact and return the summary (small JSON of the
   // headline results; `mpdem show` prints it, the lock file records it). Throw to fail.
   virtual Json Run(StageContext& ctx) const = 0;
