@@ -14,6 +14,8 @@
 #include <functional>
 #include <mutex>
 #include <iostream>
+#include <map>
+#include <utility>
 #include <optional>
 #include <thread>
 
@@ -25,9 +27,10 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// Message tags. Rank 0 -> worker: kJob, kCancel, kPing, kHello, kDetach, kShutdown.
-// Worker -> rank 0: kResult, kHeartbeat, kLog, kBye (acknowledges a shutdown without
-// MPI_Finalize).
+// Message tags. Rank 0 -> worker: kJob, kCancel, kPing, kHello, kDetach, kShutdown, kReply
+// (the answer to a task's sub-pipeline request). Worker -> rank 0: kResult, kHeartbeat, kLog,
+// kBye (acknowledges a shutdown without MPI_Finalize), kSubmit (a task's sub-pipeline
+// request). Job messages carry the job's sequence number ("seq").
 enum Tag : int {
   kJob = 1,
   kCancel = 2,
@@ -35,10 +38,12 @@ enum Tag : int {
   kHello = 4,
   kDetach = 5,
   kShutdown = 6,
+  kReply = 7,
   kResult = 11,
   kHeartbeat = 12,
   kLog = 13,
   kBye = 14,
+  kSubmit = 15,
 };
 
 double SecondsSince(Clock::time_point t) {
@@ -346,8 +351,9 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
   // PMIx as if this rank failed: restore the defaults (the child then just dies, and its
   // signal is the task's error).
   for (int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT}) signal(sig, SIG_DFL);
-  std::optional<TaskJob> current;  // the job being computed
-  long current_seq = -1;
+  // The jobs on this worker (scheduler index -> seq): one computing, and any number that wait
+  // for their sub-pipeline evaluations (rank 0 sends a job only while every other one waits).
+  std::map<int, long> seq_of;
   // Settings arrive with kHello; until then rank 0 is planning and silence is normal.
   double heartbeat_s = 1.0, root_timeout_s = 0.0, task_timeout_s = 0.0;
   auto last_from_root = Clock::now();
@@ -360,19 +366,22 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
         "a send to rank 0", std::max(root_timeout_s, 60.0),
         [] { return std::string("rank 0 does not receive (lost?)"); }, [&] { Send(0, tag, text); });
   };
+  auto seq = [&](int index) {
+    auto it = seq_of.find(index);
+    return it == seq_of.end() ? -1L : it->second;
+  };
   auto make_local = [&] {
     LocalExecutorOptions opts;
-    opts.slots = 1;
+    opts.slots = 1 << 20;  // rank 0 decides how many run (see above)
     opts.task_timeout_s = task_timeout_s;
-    opts.log = [&](const TaskJob&, const std::string& level, const std::string& message) {
-      send_to_root(kLog, Json{{"seq", current_seq}, {"level", level}, {"message", message}}.dump());
+    opts.log = [&](const TaskJob& job, const std::string& level, const std::string& message) {
+      send_to_root(kLog, Json{{"seq", seq(job.index)}, {"level", level}, {"message", message}}.dump());
     };
     local = MakeLocalExecutor(opts);
   };
   make_local();
-  auto send_result = [&](const TaskOutcome& o) {
-    send_to_root(kResult, Json{{"seq", current_seq}, {"outcome", TaskOutcomeToJson(o)}}.dump());
-    current.reset();
+  auto send_result = [&](long job_seq, const TaskOutcome& o) {
+    send_to_root(kResult, Json{{"seq", job_seq}, {"outcome", TaskOutcomeToJson(o)}}.dump());
   };
   Backoff backoff;
   while (true) {
@@ -399,7 +408,7 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
           break;
         case kCancel:
           local->CancelAll();
-          current.reset();
+          seq_of.clear();
           break;
         case kShutdown: {
           local->CancelAll();
@@ -414,27 +423,42 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
         }
         case kJob: {
           const Json j = Json::parse(m->text);
-          current_seq = j.at("seq").get<long>();
+          const long job_seq = j.at("seq").get<long>();
           try {
-            current = TaskJobFromJson(j.at("job"), registry);
-            local->Start(*current);
+            TaskJob job = TaskJobFromJson(j.at("job"), registry);
+            seq_of[job.index] = job_seq;
+            local->Start(std::move(job));
           } catch (const std::exception& e) {
             TaskOutcome o;
             o.index = j.at("job").value("index", -1);
             o.error = e.what();
-            send_result(o);
+            seq_of.erase(o.index);
+            send_result(job_seq, o);
           }
           last_heartbeat = Clock::now();
+          break;
+        }
+        case kReply: {
+          const Json j = Json::parse(m->text);
+          const long job_seq = j.at("seq").get<long>();
+          for (const auto& [index, s] : seq_of)
+            if (s == job_seq) local->Reply(index, j.at("reply"));
           break;
         }
         default:
           break;
       }
     }
-    if (current) {
-      // Returns as soon as the child finishes, so the hand-over adds no latency.
-      for (const auto& o : local->Wait(0.02)) send_result(o);
-      if (current && SecondsSince(last_heartbeat) >= heartbeat_s) {
+    if (!seq_of.empty()) {
+      // Returns as soon as a child finishes or asks for evaluations, so the hand-over adds no
+      // latency.
+      for (const auto& o : local->Wait(0.02)) {
+        send_result(seq(o.index), o);
+        seq_of.erase(o.index);
+      }
+      for (const auto& rq : local->TakeRequests())
+        send_to_root(kSubmit, Json{{"seq", seq(rq.index)}, {"request", rq.request}}.dump());
+      if (!seq_of.empty() && SecondsSince(last_heartbeat) >= heartbeat_s) {
         send_to_root(kHeartbeat, "");
         last_heartbeat = Clock::now();
       }
@@ -504,17 +528,22 @@ class MpiExecutor final : public Executor {
     // is alive.
     const_cast<MpiExecutor*>(this)->PingIdle();
     int n = 0;
-    for (const auto& w : workers_) n += w.busy;
+    for (const auto& w : workers_) n += static_cast<int>(w.jobs.size());
+    return n + static_cast<int>(immediate_.size());
+  }
+
+  // A worker whose jobs all wait for sub-pipeline evaluations computes nothing: it takes the
+  // next job (one of those evaluations, typically).
+  int active() const override {
+    int n = 0;
+    for (const auto& w : workers_) n += w.Computing();
     return n + static_cast<int>(immediate_.size());
   }
 
   void Start(TaskJob job) override {
     Worker* w = nullptr;
-    for (auto& c : workers_)
-      if (c.alive && !c.busy) {
-        w = &c;
-        break;
-      }
+    for (auto& c : workers_)  // an idle worker first, else one whose jobs all wait
+      if (c.alive && !c.Computing() && (!w || c.jobs.size() < w->jobs.size())) w = &c;
     if (!w) {
       TaskOutcome o;
       o.index = job.index;
@@ -523,11 +552,25 @@ class MpiExecutor final : public Executor {
       immediate_.push_back(std::move(o));
       return;
     }
-    w->busy = true;
-    w->seq = ++seq_;
-    w->job = std::move(job);
-    w->last_heard = w->last_sent = Clock::now();
-    SendAsync(sends_, w->rank, kJob, Json{{"seq", w->seq}, {"job", TaskJobToJson(w->job)}}.dump());
+    Job j;
+    j.seq = ++seq_;
+    j.job = std::move(job);
+    j.sent = Clock::now();
+    if (w->jobs.empty()) w->last_heard = j.sent;
+    w->last_sent = j.sent;
+    SendAsync(sends_, w->rank, kJob, Json{{"seq", j.seq}, {"job", TaskJobToJson(j.job)}}.dump());
+    w->jobs.push_back(std::move(j));
+  }
+
+  std::vector<SubpipelineRequest> TakeRequests() override { return std::exchange(requests_, {}); }
+
+  void Reply(int index, const Json& reply) override {
+    for (auto& w : workers_)
+      for (auto& j : w.jobs)
+        if (j.job.index == index && j.waiting) {
+          j.waiting = false;
+          if (w.alive) SendAsync(sends_, w.rank, kReply, Json{{"seq", j.seq}, {"reply", reply}}.dump());
+        }
   }
 
   std::vector<TaskOutcome> Wait(double timeout_s) override {
@@ -546,7 +589,7 @@ class MpiExecutor final : public Executor {
       ReapSends(sends_);
       CheckLost(done);
       PingIdle();
-      if (!done.empty() || Clock::now() >= until || running() == 0) break;
+      if (!done.empty() || !requests_.empty() || Clock::now() >= until || running() == 0) break;
       if (activity)
         backoff.Reset();
       else
@@ -557,20 +600,31 @@ class MpiExecutor final : public Executor {
 
   void CancelAll() override {
     for (auto& w : workers_)
-      if (w.busy) {
+      if (!w.jobs.empty()) {
         if (w.alive) SendAsync(sends_, w.rank, kCancel, "");
-        w.busy = false;  // a late result carries the old seq and is dropped
+        w.jobs.clear();  // a late result carries an old seq and is dropped
       }
     immediate_.clear();
+    requests_.clear();
   }
 
  private:
-  struct Worker {
-    int rank = 0;
-    bool alive = true, busy = false;
+  struct Job {
     long seq = -1;
     TaskJob job;
+    bool waiting = false;  // for its sub-pipeline evaluations
+    Clock::time_point sent;
+  };
+  struct Worker {
+    int rank = 0;
+    bool alive = true;
+    std::vector<Job> jobs;
     Clock::time_point last_heard, last_sent;
+    bool Computing() const {
+      for (const auto& j : jobs)
+        if (!j.waiting) return true;
+      return false;
+    }
   };
 
   int Alive() const {
@@ -591,46 +645,56 @@ class MpiExecutor final : public Executor {
     w->last_heard = Clock::now();
     if (m.tag == kHeartbeat) return;
     const Json j = Json::parse(m.text, nullptr, false);
-    if (j.is_discarded() || !w->busy || j.value("seq", -1L) != w->seq) return;  // stale
+    if (j.is_discarded()) return;
+    const long seq = j.value("seq", -1L);
+    auto job = std::find_if(w->jobs.begin(), w->jobs.end(), [seq](const Job& x) { return x.seq == seq; });
+    if (job == w->jobs.end()) return;  // stale
     if (m.tag == kLog) {
       if (options_.log)
-        options_.log(w->job, j.at("level").get<std::string>(), j.at("message").get<std::string>());
+        options_.log(job->job, j.at("level").get<std::string>(), j.at("message").get<std::string>());
+      return;
+    }
+    if (m.tag == kSubmit) {
+      job->waiting = true;
+      requests_.push_back({job->job.index, j.at("request")});
       return;
     }
     if (m.tag != kResult) return;
     TaskOutcome o;
     try {
-      o = TaskOutcomeFromJson(j.at("outcome"), w->job.index);
+      o = TaskOutcomeFromJson(j.at("outcome"), job->job.index);
     } catch (const std::exception& e) {
-      o.index = w->job.index;
+      o.index = job->job.index;
       o.error =
           "malformed result from MPI worker rank " + std::to_string(w->rank) + ": " + e.what();
     }
-    w->busy = false;
+    w->jobs.erase(job);
     done.push_back(std::move(o));
   }
 
   void CheckLost(std::vector<TaskOutcome>& done) {
     for (auto& w : workers_) {
-      if (!w.alive || !w.busy || SecondsSince(w.last_heard) <= options_.worker_timeout_s) continue;
+      if (!w.alive || w.jobs.empty() || SecondsSince(w.last_heard) <= options_.worker_timeout_s) continue;
       w.alive = false;
-      w.busy = false;
       session_.MarkPeerLost(w.rank);
-      TaskOutcome o;
-      o.index = w.job.index;
       char buf[64];
       std::snprintf(buf, sizeof buf, "%g", options_.worker_timeout_s);
-      o.error = "MPI worker rank " + std::to_string(w.rank) + " lost (no heartbeat for " + buf +
-                " s); rerun to compute this task";
-      o.seconds = SecondsSince(w.last_sent);
-      std::fprintf(stderr, "mpdem: %s: %s\n", w.job.label.c_str(), o.error.c_str());
-      done.push_back(std::move(o));
+      for (const Job& j : w.jobs) {
+        TaskOutcome o;
+        o.index = j.job.index;
+        o.error = "MPI worker rank " + std::to_string(w.rank) + " lost (no heartbeat for " + buf +
+                  " s); rerun to compute this task";
+        o.seconds = SecondsSince(j.sent);
+        std::fprintf(stderr, "mpdem: %s: %s\n", j.job.label.c_str(), o.error.c_str());
+        done.push_back(std::move(o));
+      }
+      w.jobs.clear();
     }
   }
 
   void PingIdle() {
     for (auto& w : workers_)
-      if (w.alive && !w.busy && SecondsSince(w.last_sent) >= options_.heartbeat_s) {
+      if (w.alive && w.jobs.empty() && SecondsSince(w.last_sent) >= options_.heartbeat_s) {
         SendAsync(sends_, w.rank, kPing, "");
         w.last_sent = Clock::now();
       }
@@ -641,6 +705,7 @@ class MpiExecutor final : public Executor {
   std::vector<Worker> workers_;
   std::vector<std::unique_ptr<PendingSend>> sends_;
   std::vector<TaskOutcome> immediate_;
+  std::vector<SubpipelineRequest> requests_;
   long seq_ = 0;
 };
 

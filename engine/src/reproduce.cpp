@@ -49,6 +49,19 @@ LockFile ReadLockFile(const fs::path& path) {
     if (!t.contains("inputs") || !t["inputs"].is_object())
       throw UserError(at + ".inputs: expected an object");
   }
+  if (lock.doc.contains("children")) {
+    if (!lock.doc["children"].is_array()) throw UserError(where + "children: expected an array");
+    const auto& children = lock.doc["children"];
+    for (std::size_t i = 0; i < children.size(); ++i) {
+      const std::string at = where + "children[" + std::to_string(i) + "]";
+      const Json& c = children[i];
+      if (!c.is_object()) throw UserError(at + ": expected an object");
+      for (const char* f : {"parent", "parent_label", "label", "key", "status"})
+        if (!c.contains(f) || !c[f].is_string()) throw UserError(at + "." + f + ": expected a string");
+      if (!c.contains("evaluation") || !c["evaluation"].is_number_integer())
+        throw UserError(at + ".evaluation: expected an integer");
+    }
+  }
   return lock;
 }
 
@@ -180,6 +193,12 @@ Plan PlanFromLock(const Registry& registry, const LockFile& lock,
   return plan;
 }
 
+Json RowJson(const Row& r) {
+  return {{"label", r.label},       {"status", r.status},          {"lock_key", r.lock_key},
+          {"key", r.key},           {"lock_data_sha256", r.lock_data}, {"data_sha256", r.data},
+          {"details", r.details}};
+}
+
 int DoReproduce(const Registry& registry, const std::string& lock_path,
                 const std::string& cache_option, int jobs, int threads, bool json) {
   if (jobs < 1) throw UserError("-j " + std::to_string(jobs) + ": must be >= 1");
@@ -249,31 +268,31 @@ int DoReproduce(const Registry& registry, const std::string& lock_path,
   const Json headline = lock.doc.value("headline", Json::object());
   std::vector<Row> rows;
   bool all_ok = true, bitwise = true;
-  for (int i = 0; i < static_cast<int>(plan.tasks.size()); ++i) {
-    const Json& lt = lock_tasks[i];
-    const Task& t = plan.tasks[i];
+  // One task of the lock against its rerun (now: null when it did not run).
+  auto compare = [&](const std::string& label, const Json& lt, const std::string& key, int version,
+                     const TaskRunStatus* now, const std::string& not_rerun) {
     Row row;
-    row.label = t.label;
+    row.label = label;
     row.lock_key = lt["key"];
-    row.key = t.key;
+    row.key = key;
     row.lock_data = lt.value("data_sha256", Json(nullptr)).is_string()
                         ? lt["data_sha256"].get<std::string>()
                         : "";
     const bool lock_ok = lt["status"] == "computed" || lt["status"] == "cached";
-    if (row.key != row.lock_key) {
-      const int lv = lt["version"];
+    if (!key.empty() && row.key != row.lock_key) {
+      const int lv = lt.value("version", 0);
       row.details.push_back(
           "key differs: lock " + ShortKey(row.lock_key) + ", now " + ShortKey(row.key) +
-          (lv != t.version ? " (kind version " + std::to_string(lv) + " in the lock, " +
-                                 std::to_string(t.version) + " in this build)"
+          (lv != version ? " (kind version " + std::to_string(lv) + " in the lock, " +
+                                 std::to_string(version) + " in this build)"
                            : " (an input key or parameter changed)"));
     }
-    if (blocked.count(i)) {
+    if (!now) {
       row.status = "differs";
-      row.details.push_back("not rerun: " + blocked[i]);
+      row.details.push_back(not_rerun);
     } else {
-      const TaskRunStatus& st = result.tasks[to_runnable[i]];
-      const bool ok = st.status == "computed";
+      const TaskRunStatus& st = *now;
+      const bool ok = st.status == "computed" || st.status == "cached";
       row.data = ok ? st.record.data_sha256 : "";
       if (!lock_ok && !ok) {
         row.status = "identical";  // failed in the lock, fails again
@@ -290,12 +309,12 @@ int DoReproduce(const Registry& registry, const std::string& lock_path,
       } else {
         // Not bitwise equal: compare the headline results (or the summary) within tolerance.
         std::vector<std::string> diffs;
-        const bool has_headline = headline.contains(t.label);
+        const bool has_headline = headline.contains(label);
         if (has_headline) {
-          Json now = Json::object();
+          Json now_headline = Json::object();
           for (const char* f : {"parameters", "metrics"})
-            if (st.record.summary.contains(f)) now[f] = st.record.summary[f];
-          CompareJson(headline[t.label], now, "", tol, diffs);
+            if (st.record.summary.contains(f)) now_headline[f] = st.record.summary[f];
+          CompareJson(headline[label], now_headline, "", tol, diffs);
         } else {
           CompareJson(WithoutRunDependentKeys(lt.value("summary", Json::object())),
                       WithoutRunDependentKeys(st.record.summary), "summary", tol, diffs);
@@ -306,12 +325,50 @@ int DoReproduce(const Registry& registry, const std::string& lock_path,
                               (diffs.empty() ? " within tolerance" : " outside tolerance:"));
         row.details.insert(row.details.end(), diffs.begin(), diffs.end());
       }
-      if (row.key != row.lock_key) row.status = "differs";
+      if (!key.empty() && row.key != row.lock_key) row.status = "differs";
     }
     all_ok &= row.status != "differs";
     bitwise &= row.status == "identical";
-    rows.push_back(std::move(row));
+    return row;
+  };
+  for (int i = 0; i < static_cast<int>(plan.tasks.size()); ++i) {
+    const Task& t = plan.tasks[i];
+    const bool rerun = !blocked.count(i);
+    rows.push_back(compare(t.label, lock_tasks[i], t.key, t.version,
+                           rerun ? &result.tasks[to_runnable[i]] : nullptr, rerun ? "" : "not rerun: " + blocked[i]));
   }
+  // Sub-pipeline tasks: each child of the lock against the child of the same parent,
+  // evaluation and label that the rerun's parent evaluated.
+  auto identity = [](const std::string& parent, int evaluation, const std::string& label) {
+    return parent + "\n" + std::to_string(evaluation) + "\n" + label;
+  };
+  std::map<std::string, const ChildTaskStatus*> now_children;
+  for (const auto& c : result.children)
+    now_children.emplace(identity(c.parent_label, c.evaluation, c.record.label), &c);
+  std::vector<Row> child_rows;
+  std::set<std::string> in_lock;
+  for (const Json& lc : lock.doc.value("children", Json::array())) {
+    const std::string id = identity(lc["parent_label"], lc["evaluation"], lc["label"]);
+    in_lock.insert(id);
+    auto it = now_children.find(id);
+    TaskRunStatus st;
+    if (it != now_children.end()) st = {it->second->status, it->second->seconds, it->second->error, it->second->record};
+    child_rows.push_back(compare(lc["label"], lc, it == now_children.end() ? "" : it->second->record.key,
+                                 it == now_children.end() ? 0 : it->second->record.version,
+                                 it == now_children.end() ? nullptr : &st,
+                                 "not evaluated by the rerun (its parent asked for other evaluations, or was not rerun)"));
+  }
+  for (const auto& c : result.children)
+    if (!in_lock.count(identity(c.parent_label, c.evaluation, c.record.label))) {
+      Row row;
+      row.label = c.record.label;
+      row.key = c.record.key;
+      row.status = "differs";
+      row.details.push_back("evaluated by the rerun (evaluation " + std::to_string(c.evaluation) + " of " +
+                            c.parent_label + "), not in the lock");
+      all_ok = bitwise = false;
+      child_rows.push_back(std::move(row));
+    }
   if (temporary) {
     std::error_code ec;
     fs::remove_all(cache_dir, ec);
@@ -322,28 +379,26 @@ int DoReproduce(const Registry& registry, const std::string& lock_path,
                                         : "reproduced within tolerance";
   if (json) {
     Json tasks = Json::array();
-    for (const auto& r : rows)
-      tasks.push_back({{"label", r.label},
-                       {"status", r.status},
-                       {"lock_key", r.lock_key},
-                       {"key", r.key},
-                       {"lock_data_sha256", r.lock_data},
-                       {"data_sha256", r.data},
-                       {"details", r.details}});
+    for (const auto& r : rows) tasks.push_back(RowJson(r));
+    Json children = Json::array();
+    for (const auto& r : child_rows) children.push_back(RowJson(r));
     std::cout << Json{{"status", verdict},
                       {"bitwise", bitwise && all_ok},
                       {"lock", fs::absolute(lock.path).string()},
                       {"cache", temporary ? Json(nullptr) : Json(fs::absolute(cache_dir).string())},
                       {"tolerance", {{"relative", tol.relative}, {"absolute", tol.absolute}}},
-                      {"tasks", tasks}}
+                      {"tasks", tasks},
+                      {"children", children}}
                      .dump(2)
               << "\n";
   } else {
     std::size_t width = 5;
     for (const auto& r : rows) width = std::max(width, r.label.size());
-    std::cout << "reproduce " << lock_path << ": " << verdict << " (" << rows.size()
-              << " tasks, code " << CodeVersion() << ", lock "
-              << lock.doc.value("code_version", "?") << ")\n";
+    for (const auto& r : child_rows) width = std::max(width, r.label.size());
+    std::cout << "reproduce " << lock_path << ": " << verdict << " (" << rows.size() << " tasks"
+              << (child_rows.empty() ? "" : ", " + std::to_string(child_rows.size()) + " sub-pipeline tasks")
+              << ", code " << CodeVersion() << ", lock " << lock.doc.value("code_version", "?") << ")\n";
+    rows.insert(rows.end(), child_rows.begin(), child_rows.end());
     for (const auto& r : rows) {
       if (all_ok && r.status == "identical" && r.details.empty())
         continue;  // the table lists what is not bitwise equal
