@@ -96,7 +96,10 @@ struct Evaluation {
   Json values;
   std::string invalid;  // the planner's message when the fragment did not plan
   std::vector<int> tasks;
-  std::vector<std::string> stages;
+  std::vector<std::string> stages;  // fragment stage names
+  // PARENT/eN/LABEL: the task as a child of this evaluation (the task itself may be shared
+  // with another evaluation or be a top-level task, and labelled as that).
+  std::vector<std::string> labels;
 };
 
 }  // namespace
@@ -349,9 +352,10 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
         for (int& d : c.deps) d = global[static_cast<std::size_t>(d)];
         e.stages.push_back(c.stage);
         MakeChildOf(c, p, e.number);
+        e.labels.push_back(c.label);
+        rows.push_back({p.key, e.number, c.key, c.label, values});
         global[j] = add_child(std::move(c));
         e.tasks.push_back(global[j]);
-        rows.push_back({p.key, e.number, tasks[global[j]].key, tasks[global[j]].label, values});
       }
       batch.push_back(static_cast<int>(evaluations.size()));
       evaluations.push_back(std::move(e));
@@ -395,7 +399,7 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
           InputArtifact a;
           a.key = tasks[i].key;
           a.stage = e.stages[j];
-          a.label = tasks[i].label;
+          a.label = e.labels[j];
           a.kind = tasks[i].kind;
           a.version = tasks[i].version;
           a.file = cache.ArtifactFile(st.record);
@@ -576,10 +580,9 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
             c.status = rec->status == "ok" ? "cached" : "failed";
             c.error = rec->error;
             c.record = *rec;
-          } else {
-            c.record.key = row.child;
-            c.record.label = row.label;
           }
+          c.record.key = row.child;
+          c.record.label = row.label;
           result.children.push_back(c);
           if (c.status == "cached") recorded_children(c.record.key, c.record.label, depth + 1);
         }
@@ -591,11 +594,13 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
     }
     if (!listed.insert(tasks[parent].key).second) return;
     for (int e : by_parent[parent])
-      for (int i : evaluations[e].tasks) {
+      for (std::size_t j = 0; j < evaluations[e].tasks.size(); ++j) {
+        const int i = evaluations[e].tasks[j];
         const TaskRunStatus& st = result.tasks[i];
         result.children.push_back({tasks[parent].key, tasks[parent].label, evaluations[e].number,
                                    evaluations[e].values, st.status, st.seconds, st.error,
                                    st.record.key.empty() ? BaseRecord(tasks, tasks[i]) : st.record});
+        result.children.back().record.label = evaluations[e].labels[j];
         children_of(i);
       }
   };
