@@ -448,6 +448,8 @@ Json Substitute(const Json& fragment, const Json& values,
   std::function<Json(const Json&, const std::string&)> walk = [&](const Json& v, const std::string& path) -> Json {
     if (v.is_string()) {
       const std::string& text = v.get_ref<const std::string&>();
+      // "$${VAR}" is a nested fragment's placeholder: it stays, one level less escaped.
+      if (text.rfind("$${", 0) == 0) return Json(text.substr(1));
       const auto at = text.find("${");
       if (at == std::string::npos) return v;
       const std::string name = text.size() > 3 && at == 0 && text.back() == '}' ? text.substr(2, text.size() - 3) : "";
@@ -457,7 +459,7 @@ Json Substitute(const Json& fragment, const Json& values,
       if (!values.contains(name)) {
         std::vector<std::string> names;
         for (auto it = values.begin(); it != values.end(); ++it) names.push_back(it.key());
-        fail(path, "placeholder ${" + name + "} has no value" + Suggest(name, names) +
+        fail(path, "placeholder ${" + name + "} has no value" +
                        (names.empty() ? " (the evaluation gives none)" : " (the evaluation gives: " + Join(names, ", ") + ")"));
       }
       used.insert(name);

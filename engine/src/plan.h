@@ -81,6 +81,8 @@ void MakeChildOf(Task& child, const Task& parent, int evaluation);
 // The fragment with an evaluation's values in place of its placeholders. Throws UserError
 // "PATH: why" (PATH inside the fragment) for a placeholder without a value, a value no
 // placeholder uses, a "${" inside a longer string, or a name that is not [A-Za-z_][A-Za-z0-9_]*.
+// A string that starts "$${" loses its first "$" and is no placeholder: a fragment holding
+// another fragment (a task of it evaluates sub-pipelines too) writes the inner one's as "$${VAR}".
 Json SubstituteFragment(const Json& fragment, const Json& values);
 
 // Levenshtein-nearest candidate, or "" when nothing is close (for "did you mean").

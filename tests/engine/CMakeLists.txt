@@ -3,7 +3,7 @@
 # engine's internal headers (engine/src).
 add_executable(engine_unit_tests
   test_canonical_json.cpp test_artifact.cpp test_manifest.cpp test_keys.cpp test_scheduler.cpp
-  test_eta.cpp test_param_table.cpp test_stages.cpp)
+  test_eta.cpp test_param_table.cpp test_stages.cpp test_subpipelines.cpp)
 target_include_directories(engine_unit_tests PRIVATE ${MPDEM_SOURCE_DIR}/engine/src)
 target_link_libraries(engine_unit_tests PRIVATE mpdem::engine SQLite::SQLite3 GTest::gtest_main mpdem_warnings)
 gtest_discover_tests(engine_unit_tests DISCOVERY_TIMEOUT 30)

@@ -82,7 +82,8 @@ class Logger {
 // Sub-pipelines (docs/design.md §7.8): a stage's run may evaluate manifest fragments, each
 // evaluation with its own values for the fragment's placeholders. A fragment is an object
 // {"stages": {NAME: {kind, params, inputs, sweep}}} as in a manifest; any string value that is
-// exactly "${VAR}" stands for the evaluation's value of VAR (any JSON value). Every
+// exactly "${VAR}" stands for the evaluation's value of VAR (any JSON value; "$${VAR}" is a
+// placeholder of a fragment nested in this one, left for it). Every
 // evaluation is planned by the same planner as a manifest (the same keys: an evaluation equal
 // to an earlier one, or to a top-level task, is taken from the cache) and its tasks run
 // through the run's scheduler and executor, within its -j, as children of the calling task.
