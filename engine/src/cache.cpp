@@ -483,10 +483,11 @@ void Cache::RecordChildren(const std::string& parent, const std::vector<ChildRec
 }
 
 namespace {
+// The rows whose column `where` is `value` (every row when `where` is empty).
 std::vector<ChildRecord> ReadChildren(sqlite3* db, const std::string& where, const std::string& value) {
-  Stmt s(db, "SELECT parent, evaluation, child, label, evaluation_values FROM children WHERE " + where +
-                 " = ? ORDER BY parent, evaluation, rowid");
-  s.Bind(1, value);
+  Stmt s(db, "SELECT parent, evaluation, child, label, evaluation_values FROM children" +
+                 (where.empty() ? std::string() : " WHERE " + where + " = ?") + " ORDER BY parent, evaluation, rowid");
+  if (!where.empty()) s.Bind(1, value);
   std::vector<ChildRecord> out;
   while (s.Step()) {
     ChildRecord r;
@@ -503,6 +504,7 @@ std::vector<ChildRecord> ReadChildren(sqlite3* db, const std::string& where, con
 
 std::vector<ChildRecord> Cache::Children(const std::string& parent) { return ReadChildren(db_, "parent", parent); }
 std::vector<ChildRecord> Cache::ParentsOf(const std::string& child) { return ReadChildren(db_, "child", child); }
+std::vector<ChildRecord> Cache::AllChildren() { return ReadChildren(db_, "", ""); }
 
 void Cache::RecordRun(const RunRecord& run) {
   Begin(true);

@@ -116,6 +116,7 @@ class Cache {
   std::vector<ChildRecord> Children(const std::string& parent);
   // The rows that name `child` (which tasks evaluated it).
   std::vector<ChildRecord> ParentsOf(const std::string& child);
+  std::vector<ChildRecord> AllChildren();  // by parent
 
   void RecordRun(const RunRecord& run);
   std::vector<RunRecord> Runs();

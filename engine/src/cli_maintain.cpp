@@ -74,18 +74,23 @@ fs::path MoveIndexAside(const fs::path& dir) {
   return aside;
 }
 
-// A damaged index is rebuilt from what can still be read of it: its readable task and run
-// records go into a new index (each artifact is then verified as usual); the damaged file is
+// A damaged index is rebuilt from what can still be read of it: its readable task, run and
+// sub-pipeline (children) records go into a new index (each artifact is then verified as usual); the damaged file is
 // kept under quarantine/. Returns what was done.
 std::string RebuildIndex(std::unique_ptr<Cache>& cache) {
   std::vector<TaskRecord> records;
   std::vector<RunRecord> runs;
+  std::map<std::string, std::vector<ChildRecord>> children;  // by parent
   try {
     records = cache->All();
   } catch (const std::exception&) {
   }
   try {
     runs = cache->Runs();
+  } catch (const std::exception&) {
+  }
+  try {
+    for (auto& c : cache->AllChildren()) children[c.parent].push_back(std::move(c));
   } catch (const std::exception&) {
   }
   const fs::path dir = cache->dir();
@@ -95,6 +100,7 @@ std::string RebuildIndex(std::unique_ptr<Cache>& cache) {
   cache->HoldExclusive("verify --repair");
   for (const auto& r : records) cache->Record(r);
   for (const auto& r : runs) cache->RecordRun(r);
+  for (const auto& [parent, rows] : children) cache->RecordChildren(parent, rows, false);
   return "index rebuilt from " + std::to_string(records.size()) + " readable records (the damaged file is in " +
          aside.string() + ")";
 }

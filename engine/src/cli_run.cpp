@@ -420,7 +420,9 @@ void AddRunCommands(CLI::App& app, const Registry& registry, CommandTable& table
     AddPlanArgs(sub, *a);
     sub->add_flag("--json", *json, "print the plan as JSON");
     sub->add_flag("--dot", *dot, "print the task graph in Graphviz DOT");
-    sub->add_flag("--explain", *explain, "for each task to compute, what differs from the last recorded task of its stage");
+    sub->add_flag("--explain", *explain, "for each task to compute, what differs from the last recorded task of its stage; for a "
+                "task that evaluates sub-pipelines, its evaluations (known before the run, and recorded by an "
+                "earlier one)");
     table.Add(sub, [=, &registry] { return DoPlan(registry, *a, *json, *dot, *explain); });
   }
 }

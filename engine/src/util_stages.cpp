@@ -109,7 +109,7 @@ class ScanStage final : public StageKind {
   int version() const override { return 1; }
   std::string doc() const override {
     return "Evaluates a sub-pipeline at `points` (in parallel), then `refine` rounds around the best point, and "
-           "returns every evaluation's objective (null for a failed point) and the best one; for engine tests of "
+           "returns every evaluation's objective (or, for a failed point, its error) and the best one; for engine tests of "
            "sub-pipelines.";
   }
   std::vector<ParamSpec> params() const override { return ScanTable().Specs(); }

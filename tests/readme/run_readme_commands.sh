@@ -53,6 +53,14 @@ PY
     *"mpdem drift --baseline data/baselines/smoke.json pipelines/smoke.lock.json")
       contains "$2" "against data/baselines/smoke.json: ok"
       lacks_match "$2" " drift$" ;;
+    *"mpdem show scan")  # "its 14 children, by evaluation"
+      contains "$2" "children     14 tasks of sub-pipeline evaluations:"
+      contains "$2" "evaluation 6 " ;;
+    *"mpdem plan pipelines/scan_example.json --explain")  # "the 3 evaluations known before a run, and the 7 recorded"
+      contains "$2" "sub-pipeline evaluations known before the run (parameter pipeline): 3,"
+      contains "$2" ": 7 evaluations, 14 tasks: 14 cached" ;;
+    *"mpdem reproduce pipelines/scan_example.lock.json")  # "recomputes the children too"
+      contains "$2" "reproduced (1 tasks, 14 sub-pipeline tasks" ;;
     *"mpdem verify")
       contains "$2" ", 0 bad" ;;
   esac
