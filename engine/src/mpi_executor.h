@@ -2,10 +2,13 @@
 //
 // Rank 0 plans, runs the ordinary scheduler (RunPlan) and alone writes index.sqlite; its
 // Executor sends each ready task to an idle worker rank as workers free up. Ranks 1..N-1 are
-// workers: each runs its task through the engine's LocalExecutor with one slot, i.e. in a
-// forked child process that calls RunTaskJob and publishes the artifact into the shared cache
-// directory exactly as a local run does (temporary name, fsync, rename, digests). A crash
-// therefore fails that task only. Same keys and data_sha256 as a local run.
+// workers: each runs its task through the engine's LocalExecutor, i.e. in a forked child
+// process that calls RunTaskJob and publishes the artifact into the shared cache directory
+// exactly as a local run does (temporary name, fsync, rename, digests). A crash therefore
+// fails that task only. Same keys and data_sha256 as a local run. A task that evaluates
+// sub-pipelines (docs/design.md §7.8) sends its request through its worker to rank 0
+// (kSubmit) and waits for the answer (kReply); a worker whose tasks all wait counts as idle
+// and gets the next task, so a worker computes one task at a time but may hold several.
 //
 // Lost workers: a busy worker sends a heartbeat every heartbeat_s; one that stays silent for
 // worker_timeout_s (killed, node lost) has its task recorded as failed ("rerun to

@@ -34,6 +34,23 @@ jq -r '.summary.points[1].error' out | grep -q "scan/e1/c failed: crashed: signa
 expect_eq 3 "$(jq .summary.best.objective out)" "best of the points that did not fail"
 expect_eq 3 "$(jq .summary.failed out)" "failed points"
 
+# Values decided while the task runs that the fragment does not plan with (a refinement below
+# a parameter's bound) are an invalid point, not an error of the run.
+cat > invalid.json <<'JSON'
+{"stages": {
+   "scan": {"kind": "util.scan",
+            "params": {"pipeline": {"stages": {"a": {"kind": "util.sleep",
+                                                     "params": {"value": "${x}", "milliseconds": "${x}", "summary": {"case": "bounds"}}}}},
+                       "points": [{"x": 0}], "objective": "a.value",
+                       "refine": {"variable": "x", "step": 1, "rounds": 1}}}}}
+JSON
+expect_exit 0 "$M" run invalid.json --json
+expect_eq '["computed","computed"]' "$(jq -c '[.children[].status]' out)" "children of the valid points"
+expect_exit 0 "$M" show scan --json
+expect_eq '["ok","invalid","ok"]' "$(jq -c '[.summary.points[].status]' out)" "x = -1 is invalid"
+jq -r '.summary.points[1].error' out | grep -q "stages.a.params.milliseconds: value -1 is out of bounds: must be >= 0 (sub-pipeline of task scan, evaluation 1)" \
+  || fail "invalid point's error: $(jq -r '.summary.points[1].error' out)"
+
 # A parent killed midway (in a cache of its own): the children it had are kept and reused by
 # the rerun.
 export MPDEM_CACHE="$WORK/cache-resume"
