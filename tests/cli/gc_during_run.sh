@@ -6,12 +6,7 @@ cat > m.json <<'JSON'
 JSON
 "$MPDEM" run m.json -j 2 -q --json > run.json 2> run.err &
 pid=$!
-for _ in $(seq 600); do  # until the run has recorded a result (polling: load only slows it)
-  n=$("$MPDEM" status --json 2>/dev/null | jq -r '.tasks_ok // 0' 2>/dev/null || echo 0)
-  [ "${n:-0}" -ge 1 ] && break
-  sleep 0.05
-done
-[ "${n:-0}" -ge 1 ] || fail "the run recorded nothing"
+wait_for_results 1 600 0.05 || fail "the run recorded nothing"
 tries=0
 while kill -0 "$pid" 2>/dev/null; do
   set +e

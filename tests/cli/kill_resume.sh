@@ -7,13 +7,8 @@ cat > k9.json <<'JSON'
 JSON
 "$MPDEM" run k9.json -j 2 -q > /dev/null 2>&1 &
 pid=$!
-# Kill it once at least one result is published (polling, so that a loaded machine only
-# makes the test slower, never wrong).
-for _ in $(seq 300); do
-  n=$("$MPDEM" status --json 2>/dev/null | jq -r '.tasks_ok // 0' 2>/dev/null || echo 0)
-  [ "${n:-0}" -ge 1 ] && break
-  sleep 0.1
-done
+# Kill it once at least one result is published.
+wait_for_results 1 || true
 kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 sleep 0.3

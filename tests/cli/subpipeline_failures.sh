@@ -64,11 +64,7 @@ cat > slow.json <<'JSON'
 JSON
 "$M" run slow.json -j 2 -q > /dev/null 2>&1 &
 pid=$!
-for _ in $(seq 300); do  # until the first two evaluations are published (polling: load only slows it)
-  n=$("$M" status --json 2>/dev/null | jq -r '.tasks_ok // 0' 2>/dev/null || echo 0)
-  [ "${n:-0}" -ge 2 ] && break
-  sleep 0.1
-done
+wait_for_results 2 || fail "the first two evaluations were not published"
 kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 expect_exit 0 "$M" plan slow.json --explain
