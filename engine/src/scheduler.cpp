@@ -560,16 +560,19 @@ RunResult RunPlan(const Plan& plan, Cache& cache, Executor& executor, const RunO
   std::map<int, std::vector<int>> by_parent;
   for (int e = 0; e < static_cast<int>(evaluations.size()); ++e) by_parent[evaluations[e].parent].push_back(e);
   std::set<std::string> listed;
+  // The recorded children, read once (not one query per task of a large plan). A damaged
+  // index only leaves them out of the lock; the run's own outcome stands.
+  std::map<std::string, std::vector<ChildRecord>> recorded;
+  try {
+    for (auto& c : cache.AllChildren()) recorded[c.parent].push_back(std::move(c));
+  } catch (const std::exception&) {
+  }
   std::function<void(const std::string&, const std::string&, int)> recorded_children =
       [&](const std::string& parent_key, const std::string& parent_label, int depth) {
         if (depth > 64 || !listed.insert(parent_key).second) return;
-        std::vector<ChildRecord> rows;
-        try {
-          rows = cache.Children(parent_key);
-        } catch (const std::exception&) {
-          return;  // the lock then lacks them; the run's own outcome stands
-        }
-        for (const ChildRecord& row : rows) {
+        auto found = recorded.find(parent_key);
+        if (found == recorded.end()) return;
+        for (const ChildRecord& row : found->second) {
           ChildTaskStatus c{parent_key, parent_label, row.evaluation, row.values, "missing", 0.0, "", {}};
           std::optional<TaskRecord> rec;
           try {
