@@ -450,6 +450,10 @@ int RunMpiWorker(MpiSession& session, const Registry& registry) {
       }
     }
     if (!seq_of.empty()) {
+      // Rank 0 pings only idle workers: the silence that means a lost rank 0 is counted from
+      // when this worker became idle, not from the job (a task, or one that waits for its
+      // evaluations, may run far longer than the timeout).
+      last_from_root = Clock::now();
       // Returns as soon as a child finishes or asks for evaluations, so the hand-over adds no
       // latency.
       for (const auto& o : local->Wait(0.02)) {

@@ -9,7 +9,7 @@ target_link_libraries(mpi_run_driver PRIVATE mpdem::engine mpdem::calibrate mpde
                       SQLite::SQLite3 CLI11::CLI11 mpdem_warnings)
 set(MPI_TEST_ENV "MPIEXEC=${MPIEXEC_EXECUTABLE}" "DRIVER=$<TARGET_FILE:mpi_run_driver>" "MPDEM=${MPDEM_EXE}")
 foreach(t same_as_local_sleep same_as_local_pd crash_fails_alone killed_worker_then_rerun start_timeout
-          one_rank all_workers_lost hung_worker task_timeout different_versions)
+          one_rank all_workers_lost hung_worker task_timeout different_versions long_task)
   add_test(NAME engine_mpi.${t}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_tests.sh ${t})
   set_tests_properties(engine_mpi.${t} PROPERTIES ENVIRONMENT "${MPI_TEST_ENV}" TIMEOUT 300

@@ -236,6 +236,23 @@ PY
   [ "$(run_mpi m.json mpi run2.json)" = 0 ] || { cat run2.json.err; fail "rerun failed"; }
   python3 -c "import json; t=json.load(open('run2.json'))['tasks']; assert all(x['status']=='computed' for x in t), t"
   ;;
+long_task)
+  # Tasks that run longer than --mpi-worker-timeout (a long PD case; a task waiting for its
+  # sub-pipeline evaluations): a busy worker sends heartbeats and rank 0 pings only idle ones,
+  # so a worker that finishes one must take the next, not count rank 0 as lost.
+  cat >m.json <<'J'
+{"pipeline": "mpi-long", "stages": {
+  "s": {"kind": "util.sleep", "params": {"milliseconds": 3000}, "sweep": {"value": [1, 2, 3, 4]}}}}
+J
+  rc=$(run_mpi m.json mpi mpi.json --mpi-worker-timeout 2)
+  [ "$rc" = 0 ] || { echo "mpi run exit $rc"; cat mpi.json.err; exit 1; }
+  python3 - <<'PY'
+import json
+r = json.load(open("mpi.json"))
+assert r["status"] == "ok" and [t["status"] for t in r["tasks"]] == ["computed"] * 4, r
+print("tasks longer than the worker timeout: all computed")
+PY
+  ;;
 hung_worker)
   # Worker rank 1 stops (SIGSTOP) while it computes: alive, but silent. After
   # --mpi-worker-timeout its task fails as lost and rank 2 computes the rest; rank 0 ends the
